@@ -1,0 +1,165 @@
+"""Ball flight: gravity, quadratic drag and Magnus lift, and the predictor F_o_hat(t; theta_o).
+
+One source of truth for the ball model: the simulator applies :func:`aero_force` to its PyBullet
+ball, the Kalman filter's process model and the drag predictor integrate :func:`acceleration`,
+and the Newtonian predictor (the paper's default) is :func:`ballistic`.
+
+Forces (parameters.md): F_d = -1/2 rho A C_D |v| v;  F_m = 1/2 rho A C_L |v|^2 (w_hat x v_hat),
+with the published spin-ratio fit C_L = 1 / (2.022 + 0.981 / S), S = r |w| / |v|.
+Spin is assumed constant over a < 1.5 s flight (its decay time is several seconds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s^2
+
+
+@dataclass(frozen=True)
+class BallParams:
+    """Physical ball. Defaults: a lacrosse ball (parameters.md)."""
+
+    name: str = "lacrosse"
+    mass_kg: float = 0.145
+    radius_m: float = 0.0318
+    drag_coefficient: float = 0.48
+    lift_scale: float = 1.0  # multiplies the C_L fit (0 disables Magnus)
+    air_density: float = 1.2  # kg/m^3
+    restitution: float = 0.80  # ball-floor coefficient of restitution
+
+    @property
+    def area_m2(self) -> float:
+        return float(np.pi * self.radius_m**2)
+
+    @property
+    def drag_k(self) -> float:
+        """k such that a_drag = -k |v| v (1/m)."""
+        return 0.5 * self.air_density * self.area_m2 * self.drag_coefficient / self.mass_kg
+
+
+LACROSSE = BallParams()
+TENNIS = BallParams(
+    name="tennis", mass_kg=0.058, radius_m=0.0335, drag_coefficient=0.507, restitution=0.75
+)
+
+
+def lift_coefficient(speed: np.ndarray, spin_rate: np.ndarray, params: BallParams) -> np.ndarray:
+    """C_L from the spin ratio S = r|w|/|v| (dimensionless); 0 where there is no spin."""
+    speed = np.asarray(speed, dtype=float)
+    spin_rate = np.asarray(spin_rate, dtype=float)
+    s = params.radius_m * spin_rate / np.maximum(speed, 1e-9)
+    with np.errstate(divide="ignore"):
+        cl = np.where(s > 1e-12, 1.0 / (2.022 + 0.981 / np.maximum(s, 1e-12)), 0.0)
+    return params.lift_scale * cl
+
+
+def aero_force(vel: np.ndarray, spin: np.ndarray, params: BallParams) -> np.ndarray:
+    """Drag + Magnus force (N), shape (..., 3), for velocity (..., 3) m/s and spin (..., 3) rad/s."""
+    vel = np.asarray(vel, dtype=float)
+    spin = np.asarray(spin, dtype=float)
+    speed = np.linalg.norm(vel, axis=-1, keepdims=True)
+    spin_rate = np.linalg.norm(spin, axis=-1, keepdims=True)
+    q = 0.5 * params.air_density * params.area_m2  # N / (m/s)^2 per unit coefficient
+    drag = -q * params.drag_coefficient * speed * vel
+    cl = lift_coefficient(speed, spin_rate, params)
+    # |v|^2 (w_hat x v_hat) = |v| (w x v) / |w|
+    magnus = q * cl * speed * np.cross(spin, vel) / np.maximum(spin_rate, 1e-12)
+    return drag + magnus
+
+
+def acceleration(vel: np.ndarray, spin: np.ndarray, params: BallParams) -> np.ndarray:
+    """Total acceleration (m/s^2): gravity + (drag + Magnus) / m. Shapes (..., 3)."""
+    return GRAVITY + aero_force(vel, spin, params) / params.mass_kg
+
+
+def ballistic(p0: np.ndarray, v0: np.ndarray, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form gravity-only flight. ``t`` scalar or (T,); returns p, v of shape (T, 3) or (3,)."""
+    t = np.asarray(t, dtype=float)
+    tt = t[..., None]
+    p = np.asarray(p0) + np.asarray(v0) * tt + 0.5 * GRAVITY * tt**2
+    v = np.asarray(v0) + GRAVITY * tt
+    return p, v
+
+
+def rk4_step(
+    p: np.ndarray, v: np.ndarray, spin: np.ndarray, dt: float, params: BallParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """One classical Runge-Kutta step of (p, v); broadcasts over leading dims."""
+    a1 = acceleration(v, spin, params)
+    v2 = v + 0.5 * dt * a1
+    a2 = acceleration(v2, spin, params)
+    v3 = v + 0.5 * dt * a2
+    a3 = acceleration(v3, spin, params)
+    v4 = v + dt * a3
+    a4 = acceleration(v4, spin, params)
+    p_next = p + dt / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
+    v_next = v + dt / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return p_next, v_next
+
+
+def integrate(
+    p0: np.ndarray,
+    v0: np.ndarray,
+    spin: np.ndarray,
+    times: np.ndarray,
+    params: BallParams,
+    max_dt: float = 1.0 / 600.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (T, 3) at increasing ``times`` (s, relative to the state at 0).
+
+    RK4 with sub-steps no longer than ``max_dt``.
+    """
+    times = np.asarray(times, dtype=float)
+    p = np.asarray(p0, dtype=float).copy()
+    v = np.asarray(v0, dtype=float).copy()
+    spin = np.asarray(spin, dtype=float)
+    out_p = np.empty((len(times), 3))
+    out_v = np.empty((len(times), 3))
+    t = 0.0
+    for i, target in enumerate(times):
+        span = target - t
+        if span > 0:
+            n = int(np.ceil(span / max_dt - 1e-9))
+            h = span / n
+            for _ in range(n):
+                p, v = rk4_step(p, v, spin, h, params)
+            t = target
+        out_p[i] = p
+        out_v[i] = v
+    return out_p, out_v
+
+
+@dataclass(frozen=True)
+class Predictor:
+    """F_o_hat(t; theta_o): predicted ball position and velocity at absolute times.
+
+    ``model="ballistic"`` is the paper's Newtonian predictor; ``"drag"`` integrates
+    :func:`acceleration` (no spin: perception does not observe it).
+    """
+
+    model: str = "ballistic"
+    ball: BallParams = LACROSSE
+    max_dt: float = 1.0 / 150.0
+
+    def __post_init__(self) -> None:
+        if self.model not in ("ballistic", "drag"):
+            raise ValueError(f"predictor.model must be 'ballistic' or 'drag', got {self.model!r}")
+
+    def predict(
+        self, position: np.ndarray, velocity: np.ndarray, stamp: float, times: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted (p, v), shape (T, 3), at absolute ``times`` (T,) from the state at ``stamp``."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        rel = times - stamp
+        if self.model == "ballistic":
+            return ballistic(position, velocity, rel)
+        order = np.argsort(rel)
+        p, v = integrate(position, velocity, np.zeros(3), np.maximum(rel[order], 0.0), self.ball, self.max_dt)
+        out_p = np.empty_like(p)
+        out_v = np.empty_like(v)
+        out_p[order] = p
+        out_v[order] = v
+        return out_p, out_v

@@ -1,0 +1,199 @@
+"""The two seams of the project: ``Controller`` and ``Backend``, and the values that cross them.
+
+Conventions (used everywhere in the project):
+
+* World frame: z up, the robot's rail runs along world y, the thrower stands at +x and throws
+  toward -x. The robot faces the thrower (+x), so the robot's own **left is +y** and its
+  **right is -y**.
+* Joint order: ``q[0]`` is the rail (prismatic, m), ``q[1:7]`` are IRB 120T axes A1..A6 (rad).
+* Times are seconds on the backend's clock (simulated in sim, monotonic on hardware); the throw's
+  release happens at ``t = 0``.
+* Arrays: positions (3,) in m, velocities (3,) in m/s, joint vectors (7,).
+
+A backend reports what a real robot reports (:class:`Observation`); simulation can additionally
+expose :class:`GroundTruth`, which only the loop's metrics and rewards may read, never a
+controller.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+CONTROL_RATE_HZ = 75.0
+CONTROL_PERIOD_S = 1.0 / CONTROL_RATE_HZ
+N_JOINTS = 7
+
+
+class Outcome(str, enum.Enum):
+    """How a trial ended. ``str`` values are what the records store."""
+
+    CAUGHT = "caught"  # ball stayed in the pocket's sensor volume > 0.25 s
+    DROPPED = "dropped"  # ball entered the pocket but left it before 0.25 s
+    MISSED = "missed"  # ball never entered the pocket
+    UNREACHABLE = "unreachable"  # the throw never enters the robot's reach (from the ledger)
+    SOLVER_FAIL = "solver_fail"  # the controller never produced a valid plan
+    FAULT = "fault"  # the backend reported a fault (hardware limits, e-stop, crash)
+
+
+@dataclass(frozen=True)
+class ThrowSpec:
+    """One row of a throw ledger: everything needed to replay a throw.
+
+    Depends only on (seed, thrower, trial). Release happens at t = 0.
+    """
+
+    seed: int
+    thrower: str
+    trial: int
+    release_pos: tuple[float, float, float]  # m, world
+    release_vel: tuple[float, float, float]  # m/s, world
+    spin: tuple[float, float, float]  # rad/s, world
+    yaw_deg: float  # horizontal direction, + toward the robot's left (+y)
+    reachable: bool  # the predicted path enters the robot's reach
+    intercept_t0: float  # s, first time the predicted ball is inside the reach (nan if never)
+    intercept_t1: float  # s, last such time (nan if never)
+    intercept_pos: tuple[float, float, float]  # m, predicted ball position mid-window
+    throw_side: str  # "left" / "right": sign of intercept_pos[1] (robot's own left is +y)
+
+
+@dataclass(frozen=True)
+class BallEstimate:
+    """The perception system's ball estimate theta_o at ``stamp``.
+
+    position (3,) m, velocity (3,) m/s, covariance (6, 6) of (p, v).
+    """
+
+    stamp: float
+    position: np.ndarray
+    velocity: np.ndarray
+    covariance: np.ndarray
+    n_measurements: int
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a controller sees at one control tick (what a real robot reports)."""
+
+    t: float  # s, backend clock at which the observation was taken
+    q: np.ndarray  # (7,) measured joint positions
+    qd: np.ndarray  # (7,) measured joint velocities
+    joint_stamp: float  # s, when q/qd were measured
+    ball: BallEstimate | None  # None until perception has a track
+    proximity: bool  # proximity sensor in the pocket: ball present
+    fault: str | None = None  # backend fault code (hardware), None when healthy
+
+
+@dataclass(frozen=True)
+class Command:
+    """Desired joint state for the lower-level PD loop: q (7,) rad|m, qd (7,) rad/s|m/s."""
+
+    q: np.ndarray
+    qd: np.ndarray
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """Simulation-only truth at the current tick, for metrics and rewards (never controllers)."""
+
+    t: float
+    ball_pos: np.ndarray  # (3,)
+    ball_vel: np.ndarray  # (3,)
+    head_pos: np.ndarray  # (3,) head frame origin
+    head_rot: np.ndarray  # (3, 3) head frame rotation (columns: head x, y, z in world)
+    q: np.ndarray  # (7,) true joint positions
+    qd: np.ndarray  # (7,)
+    ball_in_pocket: bool  # ball centre inside the pocket's sensor volume
+    ball_on_floor: bool
+
+
+@dataclass(frozen=True)
+class EpisodeTrace:
+    """Per-tick (75 Hz) record of one trial, what metrics and rewards are computed from.
+
+    Arrays have leading dimension T (ticks). Ground-truth fields are NaN on hardware.
+    """
+
+    t: np.ndarray  # (T,) s
+    q_cmd: np.ndarray  # (T, 7) commanded joint positions
+    qd_cmd: np.ndarray  # (T, 7) commanded joint velocities
+    q: np.ndarray  # (T, 7) measured joint positions
+    qd: np.ndarray  # (T, 7) measured joint velocities
+    head_pos: np.ndarray  # (T, 3) true head position (sim) / FK of measured q (hardware)
+    head_rot: np.ndarray  # (T, 3, 3) head rotation, same source as head_pos
+    ball_pos: np.ndarray  # (T, 3) true ball position (NaN on hardware)
+    ball_vel: np.ndarray  # (T, 3) true ball velocity (NaN on hardware)
+    in_pocket: np.ndarray  # (T,) bool, ball centre in the pocket sensor volume (truth)
+    proximity: np.ndarray  # (T,) bool, the proximity sensor's reading
+    fault: np.ndarray  # (T,) bool, backend fault flag
+
+
+class ControllerStatus(str, enum.Enum):
+    OK = "ok"
+    NO_PLAN = "no_plan"  # nothing valid to execute yet (holding)
+    FAILED = "failed"  # unrecoverable: the trial is recorded as solver_fail
+
+
+@dataclass
+class ControllerStats:
+    """Per-trial controller statistics, merged into the trial record."""
+
+    solve_times_s: list[float] = field(default_factory=list)
+    status_counts: dict[str, int] = field(default_factory=dict)
+    mode: str = ""  # e.g. the SQP catch mode chosen ("left"/"right"), the policy phase
+    failed: bool = False  # True: the controller never produced a usable plan
+
+    def count(self, status: str) -> None:
+        self.status_counts[status] = self.status_counts.get(status, 0) + 1
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A catching controller. Implementations import ``harness`` only."""
+
+    name: str
+
+    def reset(self, first: Observation) -> None:
+        """Start a new trial from the first observation (robot at rest, ball not yet seen)."""
+
+    def act(self, obs: Observation) -> Command:
+        """One 75 Hz step: observation -> joint command. Must not raise for solver trouble."""
+
+    def stats(self) -> ControllerStats:
+        """Statistics of the trial since ``reset``."""
+
+    def close(self) -> None:
+        """Release threads/resources."""
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """A robot + ball world: PyBullet in ``sim/``, the real robot in ``hardware/``.
+
+    ``step`` models one control period of length ``CONTROL_PERIOD_S``: the previous command keeps
+    running for ``compute_time_s`` (the controller was thinking), then ``command`` takes over
+    until the end of the period. A hardware backend ignores ``compute_time_s`` because its wall
+    clock already paid it. Backends don't judge success; metrics are functions of what they
+    report.
+    """
+
+    name: str
+    physics_rate_hz: float
+
+    def reset(self, throw: ThrowSpec) -> Observation:
+        """Put the robot at home, arm the thrower with ``throw``; return the t = 0 observation."""
+
+    def step(self, command: Command, compute_time_s: float = 0.0) -> Observation:
+        """Advance one control period; return the observation at its end."""
+
+    def ground_truth(self) -> GroundTruth | None:
+        """Simulation truth at the current time; None on hardware."""
+
+    def home(self) -> np.ndarray:
+        """(7,) home joint configuration the trial starts from."""
+
+    def close(self) -> None:
+        """Disconnect."""
