@@ -11,6 +11,7 @@ Spin is assumed constant over a < 1.5 s flight (its decay time is several second
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,19 @@ class BallParams:
     lift_scale: float = 1.0  # multiplies the C_L fit (0 disables Magnus)
     air_density: float = 1.2  # kg/m^3
     restitution: float = 0.80  # ball-floor coefficient of restitution
+
+    def __post_init__(self) -> None:
+        checks = {
+            "mass_kg": (self.mass_kg, 1e-3, 10.0),
+            "radius_m": (self.radius_m, 1e-3, 0.5),
+            "drag_coefficient": (self.drag_coefficient, 0.0, 2.0),
+            "lift_scale": (self.lift_scale, 0.0, 5.0),
+            "air_density": (self.air_density, 0.0, 2.0),
+            "restitution": (self.restitution, 0.0, 1.0),
+        }
+        for key, (value, lo, hi) in checks.items():
+            if not (lo <= value <= hi):
+                raise ValueError(f"ball.{key} must be in [{lo}, {hi}], got {value}")
 
     @property
     def area_m2(self) -> float:
@@ -68,6 +82,26 @@ def aero_force(vel: np.ndarray, spin: np.ndarray, params: BallParams) -> np.ndar
     # |v|^2 (w_hat x v_hat) = |v| (w x v) / |w|
     magnus = q * cl * speed * np.cross(spin, vel) / np.maximum(spin_rate, 1e-12)
     return drag + magnus
+
+
+def aero_force_point(vel, spin, params: BallParams) -> tuple[float, float, float]:
+    """:func:`aero_force` for one ball, in scalar arithmetic (~20x faster than the array path
+    for a single 3-vector; the simulator calls it every physics step). Returns (Fx, Fy, Fz) N."""
+    vx, vy, vz = vel
+    wx, wy, wz = spin
+    speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+    spin_rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+    q = 0.5 * params.air_density * params.area_m2
+    kd = -q * params.drag_coefficient * speed
+    fx, fy, fz = kd * vx, kd * vy, kd * vz
+    if spin_rate > 1e-12 and speed > 1e-9:
+        s = params.radius_m * spin_rate / speed
+        cl = params.lift_scale / (2.022 + 0.981 / s)
+        km = q * cl * speed / spin_rate
+        fx += km * (wy * vz - wz * vy)
+        fy += km * (wz * vx - wx * vz)
+        fz += km * (wx * vy - wy * vx)
+    return fx, fy, fz
 
 
 def acceleration(vel: np.ndarray, spin: np.ndarray, params: BallParams) -> np.ndarray:

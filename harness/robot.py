@@ -1,8 +1,60 @@
-"""Robot model from the URDF (one source of truth). STUB: being written; see the robot issue."""
+"""Robot model from the URDF (one source of truth): limits, FK, Jacobians, CasADi functions.
+
+:func:`load_robot` parses ``assets/robot.urdf`` (joint origins, axes, position/velocity/effort
+limits) and ``assets/robot.yaml`` (acceleration/jerk limits, home pose, pocket sensor volume,
+workspace margins) into a :class:`RobotModel`. PyBullet loads the same URDF, so the simulator,
+the SQP problem and the hardware safety layer all see one kinematic model.
+
+Frames and conventions (see :mod:`harness.protocols`):
+
+* World: z up, rail along world y, the robot faces the thrower at +x; the robot's left is +y.
+* ``q[0]`` rail (m, prismatic along world y, rail top at z = 0.70 m), ``q[1:7]`` IRB 120T
+  A1..A6 (rad). At ``q = 0`` the upper arm is vertical and the forearm/flange point along +x.
+* The head frame (link ``head``) has the flange's orientation, its origin 0.20 m beyond the
+  flange along the flange x axis at the centre of the pocket's mouth: head x along the shaft,
+  head y = the catching-plane normal (the paper's e2) pointing INTO the pocket (along the ball's
+  velocity as it enters), head z = x cross y. ``fk`` returns ``(p, R)`` with ``R``'s columns the
+  head x, y, z axes in world coordinates, so ``R[:, 1]`` is the paper's ``R_h(q) e2``.
+* Jacobians are geometric, in the world frame, for the head frame's origin: rows
+  ``[v (3); w (3)]``, ``v = J[:3] @ qd`` (m/s), ``w = J[3:] @ qd`` (rad/s).
+
+Design note (one chain, written once): the kinematic chain is written once, in :func:`_chain`,
+over *scalars* (each rotation is three columns of three scalars) with the math module passed in:
+
+* ``casadi`` + SX scalars: the symbolic FK behind :meth:`RobotModel.casadi_fk` (SX simplifies
+  the URDF's zeros and ones away; the Function can be called on SX or MX);
+* ``numpy`` + (B,) arrays: the batched :meth:`RobotModel.fk_pose_batch`;
+* a tracer (:class:`_Tracer`) + symbolic placeholders: at load time :func:`_chain` (and the
+  geometric Jacobian, :func:`_geometric_jacobian`) is traced once into straight-line Python
+  over floats with the URDF constants folded in. That generated function is the single-config
+  :meth:`RobotModel.fk` / :meth:`RobotModel.jacobian` (a few µs, where per-call numpy overhead
+  on 3x3 matrices would cost tens of µs). ``fn.source`` shows the generated code.
+
+PyBullet notes (tested in tests/test_robot.py): loaded with ``useFixedBase=True`` the joint and
+link indices follow the chain: 0 rail/carriage, 1 a1/link1, ..., 6 a6/link6, 7 head (fixed
+joint ``head_mount``), base = pedestal (-1); :attr:`RobotModel.pybullet_index` holds the map.
+``getLinkState(...)[4:6]`` (URDF link frame) equals :meth:`RobotModel.fk` / ``link_poses``.
+``calculateJacobian``'s ``localPosition`` is, in PyBullet 3.2.7, the point's offset from the
+link's URDF frame origin expressed in the inertial frame's orientation (not an offset from the
+COM): pass ``[0, 0, 0]`` for the head frame origin. PyBullet computes link inertias from the
+collision shapes unless loaded with ``flags=URDF_USE_INERTIA_FROM_FILE``.
+"""
 
 from __future__ import annotations
 
+import functools
+import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+ASSETS_DIR = Path(__file__).resolve().parent / "assets"
+DEFAULT_URDF = ASSETS_DIR / "robot.urdf"
+DEFAULT_YAML = ASSETS_DIR / "robot.yaml"
 
 
 @dataclass(frozen=True)
@@ -22,3 +74,628 @@ class Workspace:
     reach_max_m: float
     x_min_m: float
     z_min_m: float
+
+
+# --------------------------------------------------------------------------------------------
+# URDF parsing
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One URDF joint on the pedestal -> head chain (lengths m, angles rad)."""
+
+    name: str
+    kind: str  # "revolute" | "prismatic" | "fixed" ("continuous" is read as revolute)
+    parent: str
+    child: str
+    xyz: tuple[float, float, float]  # origin translation in the parent link frame
+    rot: tuple[tuple[float, ...], ...]  # origin rotation (3x3, rows), from rpy = Rz Ry Rx
+    axis: tuple[float, float, float]  # unit axis in the joint (= child link) frame
+    lower: float = -math.inf
+    upper: float = math.inf
+    velocity: float = math.inf
+    effort: float = math.inf
+
+
+def _floats(text: str | None, default: str) -> tuple[float, ...]:
+    return tuple(float(v) for v in (text if text is not None else default).split())
+
+
+def rpy_to_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    """URDF fixed-axis roll-pitch-yaw (rad) -> rotation matrix (3, 3), R = Rz(y) Ry(p) Rx(r)."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y),
+                              math.sin(y))
+    return np.array([
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ])
+
+
+def parse_urdf_chain(urdf_path: Path, tip_link: str) -> list[JointSpec]:
+    """Joints from the URDF's root link to ``tip_link``, in order (root first)."""
+    root = ET.parse(urdf_path).getroot()
+    by_child: dict[str, JointSpec] = {}
+    for j in root.findall("joint"):
+        kind = j.get("type", "fixed")
+        kind = "revolute" if kind == "continuous" else kind
+        if kind not in ("revolute", "prismatic", "fixed"):
+            raise ValueError(f"{urdf_path}: joint {j.get('name')!r}: unsupported type {kind!r}")
+        origin = j.find("origin")
+        xyz = _floats(origin.get("xyz") if origin is not None else None, "0 0 0")
+        rpy = _floats(origin.get("rpy") if origin is not None else None, "0 0 0")
+        axis_el = j.find("axis")
+        axis = np.array(_floats(axis_el.get("xyz") if axis_el is not None else None, "1 0 0"))
+        if kind != "fixed":
+            n = float(np.linalg.norm(axis))
+            if n < 1e-12:
+                raise ValueError(f"{urdf_path}: joint {j.get('name')!r} has a zero axis")
+            axis = axis / n
+        lim = j.find("limit")
+        kw: dict[str, float] = {}
+        if lim is not None and kind != "fixed":
+            if j.get("type") != "continuous":
+                kw["lower"] = float(lim.get("lower", "-inf"))
+                kw["upper"] = float(lim.get("upper", "inf"))
+            kw["velocity"] = float(lim.get("velocity", "inf"))
+            kw["effort"] = float(lim.get("effort", "inf"))
+        spec = JointSpec(
+            name=j.get("name"), kind=kind, parent=j.find("parent").get("link"),
+            child=j.find("child").get("link"), xyz=tuple(xyz),
+            rot=tuple(tuple(r) for r in rpy_to_matrix(rpy).tolist()), axis=tuple(axis.tolist()),
+            **kw,
+        )
+        by_child[spec.child] = spec
+    chain: list[JointSpec] = []
+    link = tip_link
+    while link in by_child:
+        chain.append(by_child[link])
+        link = by_child[link].parent
+    if not chain:
+        raise ValueError(f"{urdf_path}: link {tip_link!r} is not the child of any joint")
+    return chain[::-1]
+
+
+# --------------------------------------------------------------------------------------------
+# The chain, written once over scalars (math / numpy / casadi)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Step:
+    """A precompiled joint: constant origin transform, then the joint motion."""
+
+    name: str
+    child: str
+    q_index: int | None  # index into q, None for fixed joints
+    kind: str
+    trans: tuple[tuple[int, float], ...]  # nonzero components of the origin translation
+    rot: tuple[tuple[float, ...], ...] | None  # origin rotation, None when identity
+    axis_index: int | None  # 0/1/2 when the axis is +-x/y/z, else None (general axis)
+    axis_sign: float
+    axis: tuple[float, float, float]
+
+
+def _compile(chain: list[JointSpec]) -> tuple[_Step, ...]:
+    steps = []
+    qi = 0
+    for j in chain:
+        rot = np.array(j.rot)
+        rot_c = None if np.allclose(rot, np.eye(3), atol=1e-15, rtol=0) else j.rot
+        axis = np.array(j.axis)
+        nz = np.flatnonzero(np.abs(axis) > 1e-12)
+        aligned = j.kind != "fixed" and len(nz) == 1 and abs(abs(axis[nz[0]]) - 1.0) < 1e-12
+        steps.append(_Step(
+            name=j.name, child=j.child, q_index=None if j.kind == "fixed" else qi, kind=j.kind,
+            trans=tuple((k, float(v)) for k, v in enumerate(j.xyz) if v != 0.0), rot=rot_c,
+            axis_index=int(nz[0]) if aligned else None,
+            axis_sign=float(np.sign(axis[nz[0]])) if aligned else 1.0, axis=j.axis,
+        ))
+        if j.kind != "fixed":
+            qi += 1
+    return tuple(steps)
+
+
+def _rot_const(cols: list, C: tuple[tuple[float, ...], ...]) -> list:
+    """cols(R) -> cols(R @ C) for a constant C (3x3 rows), skipping zero/unit entries."""
+    out = []
+    for j in range(3):
+        col = None
+        for k in range(3):
+            c = C[k][j]
+            if c == 0.0:
+                continue
+            term = cols[k] if c == 1.0 else [c * x for x in cols[k]]
+            col = term if col is None else [a + b for a, b in zip(col, term)]
+        out.append(col if col is not None else [0.0, 0.0, 0.0])
+    return out
+
+
+def _chain(q: Any, steps: tuple[_Step, ...], m: Any, want_frames: bool = False):
+    """Forward kinematics over scalars.
+
+    q: indexable of scalars (floats, (B,) numpy arrays or casadi SX/MX scalars); m: the math
+    module for cos/sin (``math``, ``numpy`` or ``casadi``). Returns ``(p, cols, frames)`` with
+    ``p`` the tip position (3 scalars), ``cols`` the tip rotation as three columns of three
+    scalars (``cols[j][i] = R[i][j]``), and ``frames`` (when ``want_frames``) a list of
+    ``(step, p, cols, axis_world)`` per joint, taken after the joint's motion (its child link
+    frame); ``axis_world`` is the joint axis in world coordinates (None for fixed joints).
+    """
+    p = [0.0, 0.0, 0.0]
+    cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    frames = []
+    for st in steps:
+        for k, v in st.trans:  # p += R @ xyz
+            ck = cols[k]
+            p = [p[0] + ck[0] * v, p[1] + ck[1] * v, p[2] + ck[2] * v]
+        if st.rot is not None:
+            cols = _rot_const(cols, st.rot)
+        axis_w = None
+        if st.kind == "revolute":
+            th = q[st.q_index]
+            c, s = m.cos(th), m.sin(th)
+            if st.axis_sign < 0:
+                s = -s
+            a = st.axis_index
+            if a is not None:  # R @ Rot(e_a, th): only the two other columns change
+                i, j = (a + 1) % 3, (a + 2) % 3
+                ci, cj = cols[i], cols[j]
+                ni = [c * ci[0] + s * cj[0], c * ci[1] + s * cj[1], c * ci[2] + s * cj[2]]
+                nj = [c * cj[0] - s * ci[0], c * cj[1] - s * ci[1], c * cj[2] - s * ci[2]]
+                cols = list(cols)
+                cols[i], cols[j] = ni, nj
+                axis_w = [st.axis_sign * x for x in cols[a]]
+            else:  # general axis: Rot = c I + s [u]x + (1 - c) u u^T
+                u = st.axis
+                K = ((0.0, -u[2], u[1]), (u[2], 0.0, -u[0]), (-u[1], u[0], 0.0))
+                rk = _rot_const(cols, K)
+                ru = _rot_const(cols, tuple(tuple(u[r] * u[cc] for cc in range(3))
+                                            for r in range(3)))
+                cols = [[c * cols[jj][ii] + s * rk[jj][ii] + (1 - c) * ru[jj][ii]
+                         for ii in range(3)] for jj in range(3)]
+                axis_w = [sum(cols[k][ii] * u[k] for k in range(3) if u[k] != 0.0)
+                          for ii in range(3)]
+        elif st.kind == "prismatic":
+            d = q[st.q_index]
+            u = st.axis
+            axis_w = [sum(cols[k][ii] * u[k] for k in range(3) if u[k] != 0.0)
+                      for ii in range(3)]
+            p = [p[0] + axis_w[0] * d, p[1] + axis_w[1] * d, p[2] + axis_w[2] * d]
+        if want_frames:
+            frames.append((st, p, cols, axis_w))
+    return p, cols, frames
+
+
+def _geometric_jacobian(p: list, frames: list) -> list[list]:
+    """Rows of the (6, n) world geometric Jacobian of point ``p`` from ``_chain`` frames (scalars):
+    revolute ``[z x (p - o); z]``, prismatic ``[z; 0]``."""
+    rows: list[list] = [[] for _ in range(6)]
+    for st, o, _, z in frames:
+        if st.kind == "revolute":
+            dx, dy, dz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
+            col = (z[1] * dz - z[2] * dy, z[2] * dx - z[0] * dz, z[0] * dy - z[1] * dx,
+                   z[0], z[1], z[2])
+        elif st.kind == "prismatic":
+            col = (z[0], z[1], z[2], 0.0, 0.0, 0.0)
+        else:
+            continue
+        for r in range(6):
+            rows[r].append(col[r])
+    return rows
+
+
+class _Sym:
+    """A traced scalar: running :func:`_chain` on these writes straight-line Python source.
+
+    Constants stay Python floats and are folded (x*0 -> 0, x*1 -> x, x+0 -> x), so the
+    generated code only holds the arithmetic the URDF's numbers actually need.
+    """
+
+    __slots__ = ("name", "tr")
+
+    def __init__(self, name: str, tr: "_Tracer"):
+        self.name, self.tr = name, tr
+
+    def __mul__(self, o):
+        return self.tr.binop(self, "*", o)
+
+    def __rmul__(self, o):
+        return self.tr.binop(o, "*", self)
+
+    def __add__(self, o):
+        return self.tr.binop(self, "+", o)
+
+    def __radd__(self, o):
+        return self.tr.binop(o, "+", self)
+
+    def __sub__(self, o):
+        return self.tr.binop(self, "-", o)
+
+    def __rsub__(self, o):
+        return self.tr.binop(o, "-", self)
+
+    def __neg__(self):
+        return self.tr.emit(f"-{self.name}")
+
+
+class _Tracer:
+    """Records operations on :class:`_Sym` scalars; doubles as the ``m`` math module."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def emit(self, src: str) -> _Sym:
+        name = f"t{len(self.lines)}"
+        self.lines.append(f"    {name} = {src}")
+        return _Sym(name, self)
+
+    @staticmethod
+    def src(x) -> str:
+        return x.name if isinstance(x, _Sym) else repr(float(x))
+
+    def binop(self, a, op: str, b):
+        fa, fb = not isinstance(a, _Sym), not isinstance(b, _Sym)
+        if fa and fb:
+            return {"*": a * b, "+": a + b, "-": a - b}[op]
+        if op == "*":
+            for c, x in ((a, b), (b, a)):
+                if not isinstance(c, _Sym):
+                    if c == 0.0:
+                        return 0.0
+                    if c == 1.0:
+                        return x
+                    if c == -1.0:
+                        return -x
+        elif op == "+":
+            if fa and a == 0.0:
+                return b
+            if fb and b == 0.0:
+                return a
+        elif op == "-":
+            if fb and b == 0.0:
+                return a
+            if fa and a == 0.0:
+                return -b
+        return self.emit(f"{self.src(a)} {op} {self.src(b)}")
+
+    def cos(self, x):
+        return self.emit(f"_cos({self.src(x)})")
+
+    def sin(self, x):
+        return self.emit(f"_sin({self.src(x)})")
+
+    def compile(self, name: str, n_in: int, outputs: list) -> Any:
+        """A Python function ``name(q_list) -> outputs`` (nested lists of floats)."""
+
+        def nest(x) -> str:
+            if isinstance(x, (list, tuple)):
+                return "[" + ", ".join(nest(v) for v in x) + "]"
+            return self.src(x)
+
+        args = ", ".join(f"q{i}" for i in range(n_in))
+        src = "\n".join([f"def {name}(q):", f"    {args}, = q", *self.lines,
+                         f"    return {nest(outputs)}"])
+        ns: dict[str, Any] = {"_cos": math.cos, "_sin": math.sin}
+        exec(compile(src, f"<harness.robot.{name}>", "exec"), ns)  # noqa: S102 (own source)
+        fn = ns[name]
+        fn.source = src
+        return fn
+
+
+def _trace(steps: tuple[_Step, ...], n: int, jacobian: bool):
+    """Straight-line float functions from :func:`_chain`: ``fk(q) -> [p, rows]`` or, with
+    ``jacobian``, ``fkj(q) -> [p, rows, J rows]``."""
+    tr = _Tracer()
+    q = [_Sym(f"q{i}", tr) for i in range(n)]
+    p, cols, frames = _chain(q, steps, tr, want_frames=jacobian)
+    out = [p, _rows(cols)]
+    if jacobian:
+        out.append(_geometric_jacobian(p, frames))
+    return tr.compile("fk_jac" if jacobian else "fk", n, out)
+
+
+def _rows(cols: list) -> list[list]:
+    return [[cols[0][i], cols[1][i], cols[2][i]] for i in range(3)]
+
+
+# --------------------------------------------------------------------------------------------
+# The model
+# --------------------------------------------------------------------------------------------
+
+
+def _frozen(a: Any) -> np.ndarray:
+    arr = np.array(a, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+class RobotModel:
+    """Kinematic model of the 7-DOF rail + IRB 120T + lacrosse head (static parameters only).
+
+    Attributes (all numpy arrays read-only, joint order ``joint_names``):
+        joint_names: ("rail", "a1", ..., "a6").
+        q_min, q_max: (7,) position limits, m (rail) / rad, from the URDF.
+        qd_max: (7,) velocity limits, m/s / rad/s, from the URDF.
+        qdd_max: (7,) symmetric acceleration limits (robot.yaml; assumptions).
+        jerk_max: (7,) jerk limits (robot.yaml; assumption).
+        effort_max: (7,) N / N·m, from the URDF (assumption values).
+        home: (7,) home / ready configuration (robot.yaml).
+        pocket_volume: (min (3,), max (3,)) corners of the pocket sensor box in the head frame.
+        urdf_path, yaml_path: Path of the sources.
+        head_link: "head".
+        link_names: links along the chain after the root, ("carriage", "link1".."link6", "head").
+        pybullet_index: {joint or link name: PyBullet joint/link index} for a body loaded from
+            ``urdf_path`` with ``useFixedBase=True`` (the serial chain's order: rail 0 ..
+            a6 6, head 7; the root ``pedestal`` is -1). Tested against ``getJointInfo``.
+    """
+
+    def __init__(self, urdf_path: Path | str = DEFAULT_URDF, yaml_path: Path | str = DEFAULT_YAML):
+        self.yaml_path = Path(yaml_path)
+        with open(self.yaml_path) as f:
+            cfg = yaml.safe_load(f)
+        self.urdf_path = Path(urdf_path)
+        self.head_link: str = cfg.get("head_link", "head")
+        self.chain: tuple[JointSpec, ...] = tuple(parse_urdf_chain(self.urdf_path, self.head_link))
+        self.root_link: str = self.chain[0].parent
+        movable = [j for j in self.chain if j.kind != "fixed"]
+        self.joint_names: tuple[str, ...] = tuple(j.name for j in movable)
+        self.n_joints = len(movable)
+        self.link_names: tuple[str, ...] = tuple(j.child for j in self.chain)
+        self.pybullet_index: dict[str, int] = {}
+        for i, j in enumerate(self.chain):
+            self.pybullet_index[j.name] = i
+            self.pybullet_index[j.child] = i
+        self.pybullet_index[self.root_link] = -1
+
+        self.q_min = _frozen([j.lower for j in movable])
+        self.q_max = _frozen([j.upper for j in movable])
+        self.qd_max = _frozen([j.velocity for j in movable])
+        self.effort_max = _frozen([j.effort for j in movable])
+
+        def per_joint(key: str) -> np.ndarray:
+            d = cfg[key]
+            missing = set(self.joint_names) - set(d)
+            if missing:
+                raise ValueError(f"{self.yaml_path}: {key} lacks {sorted(missing)}")
+            return _frozen([d[n] for n in self.joint_names])
+
+        self.qdd_max = per_joint("acceleration_limits")
+        self.jerk_max = per_joint("jerk_limits")
+        self.home = per_joint("home")
+        if np.any(self.home < self.q_min) or np.any(self.home > self.q_max):
+            raise ValueError(f"{self.yaml_path}: home {self.home} outside the URDF limits")
+        pv = cfg["pocket_sensor_volume"]
+        self.pocket_volume: tuple[np.ndarray, np.ndarray] = (_frozen(pv["min"]),
+                                                             _frozen(pv["max"]))
+        self._ws_cfg = dict(cfg["workspace"])
+
+        self._steps = _compile(list(self.chain))
+        self._casadi_cache: dict[str, Any] = {}
+        # Float fast paths: _chain traced once into straight-line Python (see _Tracer).
+        self._fk_float = _trace(self._steps, self.n_joints, jacobian=False)
+        self._fkj_float = _trace(self._steps, self.n_joints, jacobian=True)
+
+    # ---------------------------------------------------------------- numeric kinematics
+
+    def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Head frame in world: q (7,) -> (p (3,) m, R (3, 3) columns = head x, y, z axes)."""
+        p, R = self._fk_float(np.asarray(q, dtype=float).tolist())
+        return np.array(p), np.array(R)
+
+    def link_poses(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World pose (p (3,), R (3, 3)) of every link frame on the chain (URDF link frames,
+        not COM frames), keyed by link name (``link_names``)."""
+        _, _, frames = _chain(np.asarray(q, dtype=float).tolist(), self._steps, math, True)
+        return {st.child: (np.array(p), np.array(_rows(cols))) for st, p, cols, _ in frames}
+
+    def fk_pose_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised FK: Q (B, 7) -> (P (B, 3), R (B, 3, 3)); same chain code as :meth:`fk`."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self.n_joints:
+            raise ValueError(f"Q must be (B, {self.n_joints}), got {Q.shape}")
+        B = Q.shape[0]
+        p, cols, _ = _chain(list(Q.T), self._steps, np)
+        P = np.stack([np.broadcast_to(x, (B,)) for x in p], axis=-1)
+        R = np.stack([np.stack([np.broadcast_to(x, (B,)) for x in col], axis=-1)
+                      for col in cols], axis=-1)
+        return P, R
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """World-frame geometric Jacobian (6, 7) of the head frame origin, rows [linear (m/s per
+        unit qd); angular (rad/s per unit qd)]."""
+        return np.array(self._fkj_float(np.asarray(q, dtype=float).tolist())[2])
+
+    def fk_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(p (3,), R (3, 3), J (6, 7)) from one pass over the chain."""
+        p, R, J = self._fkj_float(np.asarray(q, dtype=float).tolist())
+        return np.array(p), np.array(R), np.array(J)
+
+    def head_velocity(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Head frame origin velocity in world: (v (3,) m/s, w (3,) rad/s) = J(q) qd."""
+        t = self.jacobian(q) @ np.asarray(qd, dtype=float)
+        return t[:3], t[3:]
+
+    # ---------------------------------------------------------------- CasADi
+
+    def casadi_fk(self):
+        """Cached ``casadi.Function('fk', [q (7)], [p (3), R (3x3)])`` built with SX from the
+        same chain code as :meth:`fk`; call it on DM, SX or MX arguments."""
+        if "fk" not in self._casadi_cache:
+            import casadi as ca
+
+            q = ca.SX.sym("q", self.n_joints)
+            p, cols, _ = _chain([q[i] for i in range(self.n_joints)], self._steps, ca)
+            P = ca.vertcat(*p)
+            R = ca.horzcat(*[ca.vertcat(*col) for col in cols])
+            self._casadi_cache["fk"] = ca.Function("fk", [q], [P, R], ["q"], ["p", "R"])
+        return self._casadi_cache["fk"]
+
+    def casadi_jacobian(self):
+        """Cached ``casadi.Function('jac', [q (7)], [J (6x7)])``: linear rows = casadi.jacobian
+        of the head position, angular rows = world joint axes (0 for the prismatic rail)."""
+        if "jac" not in self._casadi_cache:
+            import casadi as ca
+
+            q = ca.SX.sym("q", self.n_joints)
+            p, _, frames = _chain([q[i] for i in range(self.n_joints)], self._steps, ca, True)
+            P = ca.vertcat(*p)
+            ang = [ca.vertcat(*z) if st.kind == "revolute" else ca.SX.zeros(3, 1)
+                   for st, _, _, z in frames if st.kind != "fixed"]
+            J = ca.vertcat(ca.jacobian(P, q), ca.horzcat(*ang))
+            self._casadi_cache["jac"] = ca.Function("head_jacobian", [q], [J], ["q"], ["J"])
+        return self._casadi_cache["jac"]
+
+    def casadi_head_velocity(self):
+        """Cached ``casadi.Function('head_vel', [q (7), qd (7)], [v (3), w (3)])``."""
+        if "head_vel" not in self._casadi_cache:
+            import casadi as ca
+
+            q = ca.SX.sym("q", self.n_joints)
+            qd = ca.SX.sym("qd", self.n_joints)
+            t = ca.mtimes(self.casadi_jacobian()(q), qd)
+            self._casadi_cache["head_vel"] = ca.Function(
+                "head_vel", [q, qd], [t[:3], t[3:]], ["q", "qd"], ["v", "w"])
+        return self._casadi_cache["head_vel"]
+
+    # ---------------------------------------------------------------- IK, limits, workspace
+
+    def clip(self, q: np.ndarray) -> np.ndarray:
+        """q (7,) clipped into [q_min, q_max]."""
+        return np.clip(np.asarray(q, dtype=float), self.q_min, self.q_max)
+
+    def ik(
+        self,
+        target_pos: np.ndarray,
+        target_y_axis: np.ndarray | None = None,
+        q0: np.ndarray | None = None,
+        iters: int = 100,
+        damping: float = 0.02,
+        pos_tol: float = 1e-4,
+        axis_tol: float = 1e-3,
+        axis_weight: float = 0.3,
+        max_step: float = 0.3,
+        restarts: int = 4,
+        seed: int = 0,
+    ) -> tuple[np.ndarray, bool]:
+        """Damped-least-squares (Levenberg-Marquardt) IK for the head origin (+ head y axis).
+
+        target_pos (3,) m, world; target_y_axis (3,) world direction for head y (normalised
+        here; None = position only); q0 (7,) start (default ``home``). Each iteration solves
+        ``dq = A^T (A A^T + lam^2 I)^-1 e`` with ``e = [p* - p; axis_weight (y* - y)]`` and
+        ``A = [J_v; -axis_weight [y]x J_w]`` (d y / dt = w x y), limits the step to
+        ``max_step`` (inf-norm, rad|m) and clips q into the joint limits; a step that does not
+        lower |e| is rejected and lam grows (x4), an accepted one shrinks it (/2, floor
+        ``damping``/100). When ``iters`` iterations from a start fail (a joint-limit local
+        minimum), up to ``restarts`` more starts are drawn uniformly within the limits from
+        ``numpy.random.default_rng(seed)`` (deterministic). Returns (q (7,), converged);
+        converged when ``|p* - p| < pos_tol`` m and the head-y angle error < ``axis_tol`` rad.
+        On failure q is the best configuration found.
+        """
+        target = np.asarray(target_pos, dtype=float)
+        y_t = None
+        if target_y_axis is not None:
+            y_t = np.asarray(target_y_axis, dtype=float)
+            y_t = y_t / np.linalg.norm(y_t)
+
+        def residual(q: np.ndarray):
+            p, R, J = self.fk_and_jacobian(q)
+            e = target - p
+            ok = float(np.linalg.norm(e)) < pos_tol
+            if y_t is None:
+                return e, J[:3], ok
+            y = R[:, 1]
+            ang = math.atan2(float(np.linalg.norm(np.cross(y, y_t))), float(y @ y_t))
+            skew = np.array([[0.0, -y[2], y[1]], [y[2], 0.0, -y[0]], [-y[1], y[0], 0.0]])
+            A = np.vstack([J[:3], -axis_weight * (skew @ J[3:])])
+            return np.concatenate([e, axis_weight * (y_t - y)]), A, ok and ang < axis_tol
+
+        rng = None
+        best_q, best_err = None, math.inf
+        start = self.clip(self.home if q0 is None else q0)
+        for attempt in range(restarts + 1):
+            if attempt > 0:
+                rng = rng if rng is not None else np.random.default_rng(seed)
+                start = rng.uniform(self.q_min, self.q_max)
+            q = start
+            e, A, ok = residual(q)
+            err = float(e @ e)
+            lam2 = damping * damping
+            for _ in range(iters):
+                if ok:
+                    return q, True
+                dq = A.T @ np.linalg.solve(A @ A.T + lam2 * np.eye(A.shape[0]), e)
+                m = float(np.max(np.abs(dq)))
+                if m > max_step:
+                    dq *= max_step / m
+                q_new = self.clip(q + dq)
+                e_new, A_new, ok_new = residual(q_new)
+                err_new = float(e_new @ e_new)
+                if err_new < err:
+                    q, e, A, ok, err = q_new, e_new, A_new, ok_new, err_new
+                    lam2 = max(lam2 / 4.0, (damping / 100.0) ** 2)
+                else:
+                    lam2 = min(lam2 * 16.0, 1e4)
+            if ok:
+                return q, True
+            if err < best_err:
+                best_q, best_err = q, err
+        return best_q, False
+
+    def workspace(self) -> Workspace:
+        """Coarse catch workspace from the URDF chain and robot.yaml's margins.
+
+        Shoulder = the A2 joint origin (on the A1 axis) at rail 0; its y range is the rail's.
+        ``reach_max_m`` = |A2->A3| + |A3->A5| + |A5->head| - ``reach_margin_m``: those three
+        distances are configuration-independent (A4's axis passes through the A5 origin and A6's
+        through the head origin), so their sum is the head's largest distance from the shoulder
+        (0.270 + 0.310 + 0.272 = 0.852 m, arm stretched); the margin keeps catches off the
+        stretched-elbow singularity and leaves wrist freedom to orient the pocket.
+        """
+        poses = self.link_poses(np.zeros(self.n_joints))
+        names = {j.name: j.child for j in self.chain}
+        o2 = poses[names[self.joint_names[2]]][0]  # a2's child link frame origin = A2 point
+        o3 = poses[names[self.joint_names[3]]][0]
+        o5 = poses[names[self.joint_names[5]]][0]
+        ph = poses[self.head_link][0]
+        full = float(np.linalg.norm(o3 - o2) + np.linalg.norm(o5 - o3) + np.linalg.norm(ph - o5))
+        rail = self.chain[0]
+        return Workspace(
+            rail_min_y=float(o2[1] + self.q_min[0] * rail.axis[1]),
+            rail_max_y=float(o2[1] + self.q_max[0] * rail.axis[1]),
+            shoulder_x=float(o2[0]),
+            shoulder_z=float(o2[2]),
+            reach_min_m=float(self._ws_cfg["reach_min_m"]),
+            reach_max_m=full - float(self._ws_cfg["reach_margin_m"]),
+            x_min_m=float(self._ws_cfg["x_min_m"]),
+            z_min_m=float(self._ws_cfg["z_min_m"]),
+        )
+
+    def in_pocket(self, ball_pos: np.ndarray, head_pos: np.ndarray,
+                  head_rot: np.ndarray) -> bool | np.ndarray:
+        """Is the ball centre inside the pocket sensor volume?
+
+        ball_pos (3,) or (N, 3) m world; head_pos (3,), head_rot (3, 3) from :meth:`fk`.
+        Returns bool for a single point, (N,) bool array for N points.
+        """
+        b = np.asarray(ball_pos, dtype=float)
+        local = (b - np.asarray(head_pos, dtype=float)) @ np.asarray(head_rot, dtype=float)
+        lo, hi = self.pocket_volume
+        inside = np.all((local >= lo) & (local <= hi), axis=-1)
+        return bool(inside) if inside.ndim == 0 else inside
+
+
+@functools.lru_cache(maxsize=8)
+def _load_cached(urdf_path: str, yaml_path: str) -> RobotModel:
+    return RobotModel(urdf_path, yaml_path)
+
+
+def load_robot(urdf_path: Path | str | None = None,
+               yaml_path: Path | str | None = None) -> RobotModel:
+    """The robot model, cached per (urdf, yaml) path pair (defaults: ``harness/assets``).
+
+    Treat the returned model as immutable: it is shared by every caller in the process.
+    """
+    return _load_cached(str(Path(urdf_path or DEFAULT_URDF).resolve()),
+                        str(Path(yaml_path or DEFAULT_YAML).resolve()))

@@ -1,0 +1,151 @@
+"""Catch detection and per-trial metrics: pure functions over an :class:`EpisodeTrace`.
+
+Backends never judge success; everything here is computed from what a backend reported.
+
+* caught: the ball stays in the pocket's sensor volume continuously for more than ``hold_s``
+  (0.25 s, the paper's proximity-sensor criterion). ``source="truth"`` uses the simulator's
+  ground truth, ``source="proximity"`` the sensor reading (what hardware has).
+* dropped: the ball entered the pocket but did not stay long enough.
+* catch_side: the side of the arm's base on which the head is at the catch, i.e. the sign of the
+  head's lateral offset from the rail carriage, ``head_y - q_rail`` (+ = robot's left).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.protocols import EpisodeTrace, Outcome
+
+CLOSE_DISTANCE_M = 0.20  # the paper's "within 20 cm of the net"
+HOLD_S = 0.25  # the paper's proximity-sensor hold time
+
+
+@dataclass(frozen=True)
+class CatchResult:
+    caught: bool
+    entered: bool  # the ball was in the pocket at some tick
+    catch_time_s: float  # first tick of the run that held (nan if not caught)
+    catch_index: int  # index of that tick (-1 if not caught)
+
+
+@dataclass(frozen=True)
+class TrialMetrics:
+    outcome: Outcome
+    caught: bool
+    catch_time_s: float
+    catch_side: str  # "left" / "right" / "" (nothing caught)
+    closest_distance_m: float
+    orientation_score: float  # cos(angle) between net normal and ball velocity at first < 20 cm
+    stability_speed_mps: float  # mean ball speed over 0.25 s after first < 20 cm
+    position_violations: int  # ticks with a commanded joint position outside its limits
+    velocity_violations: int  # ticks with a commanded joint velocity above its limit
+    acceleration_violations: int  # ticks with commanded acceleration above its limit
+
+
+def longest_run_start(flags: np.ndarray, min_len: int) -> int:
+    """Index where the first run of >= ``min_len`` consecutive True values starts, else -1."""
+    run = 0
+    for i, f in enumerate(np.asarray(flags, dtype=bool)):
+        run = run + 1 if f else 0
+        if run >= min_len:
+            return i - min_len + 1
+    return -1
+
+
+def detect_catch(trace: EpisodeTrace, hold_s: float = HOLD_S, source: str = "truth") -> CatchResult:
+    """Caught = in the sensor volume continuously for more than ``hold_s`` seconds."""
+    flags = trace.in_pocket if source == "truth" else trace.proximity
+    flags = np.asarray(flags, dtype=bool)
+    if len(trace.t) < 2:
+        return CatchResult(False, bool(flags.any()), float("nan"), -1)
+    dt = float(np.median(np.diff(trace.t)))
+    need = int(np.floor(hold_s / dt + 1e-9)) + 1  # strictly more than hold_s
+    start = longest_run_start(flags, need)
+    if start < 0:
+        return CatchResult(False, bool(flags.any()), float("nan"), -1)
+    return CatchResult(True, True, float(trace.t[start]), start)
+
+
+def head_ball_distance(trace: EpisodeTrace) -> np.ndarray:
+    """(T,) distance from the head frame origin to the ball centre, m (NaN where unknown)."""
+    return np.linalg.norm(trace.head_pos - trace.ball_pos, axis=1)
+
+
+def first_close_index(trace: EpisodeTrace, radius: float = CLOSE_DISTANCE_M) -> int:
+    """First tick at which the ball is within ``radius`` of the head, else -1."""
+    d = head_ball_distance(trace)
+    idx = np.flatnonzero(np.nan_to_num(d, nan=np.inf) < radius)
+    return int(idx[0]) if idx.size else -1
+
+
+def orientation_alignment(trace: EpisodeTrace, index: int) -> float:
+    """cos of the angle between the net normal (head y) and the ball's velocity at ``index``."""
+    if index < 0:
+        return float("nan")
+    v = trace.ball_vel[index]
+    speed = np.linalg.norm(v)
+    if not np.isfinite(speed) or speed < 1e-9:
+        return float("nan")
+    return float(trace.head_rot[index, :, 1] @ (v / speed))
+
+
+def limit_violations(
+    trace: EpisodeTrace, q_min: np.ndarray, q_max: np.ndarray, qd_max: np.ndarray, qdd_max: np.ndarray
+) -> tuple[int, int, int]:
+    """Counts of ticks whose *commanded* position / velocity / acceleration exceed the limits."""
+    tol = 1e-6
+    pos = np.any((trace.q_cmd < q_min - tol) | (trace.q_cmd > q_max + tol), axis=1)
+    vel = np.any(np.abs(trace.qd_cmd) > qd_max + tol, axis=1)
+    if len(trace.t) > 1:
+        acc = np.abs(np.diff(trace.qd_cmd, axis=0)) / np.diff(trace.t)[:, None]
+        acc_bad = np.any(acc > qdd_max * (1 + 1e-3) + tol, axis=1)
+    else:
+        acc_bad = np.zeros(0, dtype=bool)
+    return int(pos.sum()), int(vel.sum()), int(acc_bad.sum())
+
+
+def trial_metrics(
+    trace: EpisodeTrace,
+    q_min: np.ndarray,
+    q_max: np.ndarray,
+    qd_max: np.ndarray,
+    qdd_max: np.ndarray,
+    source: str = "truth",
+) -> TrialMetrics:
+    """All per-trial metrics of one episode."""
+    catch = detect_catch(trace, source=source)
+    if catch.caught:
+        outcome = Outcome.CAUGHT
+    elif catch.entered:
+        outcome = Outcome.DROPPED
+    else:
+        outcome = Outcome.MISSED
+    if trace.fault.any() and not catch.caught:
+        outcome = Outcome.FAULT
+    side = ""
+    if catch.caught:
+        lateral = trace.head_pos[catch.catch_index, 1] - trace.q[catch.catch_index, 0]
+        side = "left" if lateral > 0 else "right"
+    d = head_ball_distance(trace)
+    closest = float(np.nanmin(d)) if np.isfinite(d).any() else float("nan")
+    i_close = first_close_index(trace)
+    stability = float("nan")
+    if i_close >= 0:
+        dt = float(np.median(np.diff(trace.t))) if len(trace.t) > 1 else 1.0
+        window = slice(i_close, i_close + max(1, int(round(HOLD_S / dt))))
+        stability = float(np.mean(np.linalg.norm(trace.ball_vel[window], axis=1)))
+    pos_v, vel_v, acc_v = limit_violations(trace, q_min, q_max, qd_max, qdd_max)
+    return TrialMetrics(
+        outcome=outcome,
+        caught=catch.caught,
+        catch_time_s=catch.catch_time_s,
+        catch_side=side,
+        closest_distance_m=closest,
+        orientation_score=orientation_alignment(trace, i_close),
+        stability_speed_mps=stability,
+        position_violations=pos_v,
+        velocity_violations=vel_v,
+        acceleration_violations=acc_v,
+    )
