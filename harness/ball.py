@@ -156,7 +156,7 @@ def integrate(
     for i, target in enumerate(times):
         span = target - t
         if span > 0:
-            n = int(np.ceil(span / max_dt - 1e-9))
+            n = max(1, int(np.ceil(span / max_dt - 1e-9)))  # >= 1: a tiny span must not divide by 0
             h = span / n
             for _ in range(n):
                 p, v = rk4_step(p, v, spin, h, params)

@@ -1,0 +1,11 @@
+# Tennis ball (parameters.md): 65.4-68.6 mm, 56-59.4 g, C_D 0.507 +- 0.024 free flight, e 0.73-0.76.
+defaults:
+  - base_ball
+  - _self_
+name: tennis
+mass_kg: 0.058
+radius_m: 0.0335
+drag_coefficient: 0.507
+lift_scale: 1.0
+air_density: 1.2
+restitution: 0.75

@@ -1,0 +1,42 @@
+# Top-level config of `python -m harness`. Pick groups on the command line:
+#   python -m harness controller=sqp thrower=slow backend=sim trials=200 seed=0
+defaults:
+  - base_config
+  - controller: hold
+  - thrower: mechanical
+  - backend: sim
+  - ball: lacrosse
+  - _self_
+
+trials: 20              # number of throws (trial indices start_trial .. start_trial+trials-1)
+seed: 0                 # base seed: the throw ledger depends only on (seed, thrower, trial)
+start_trial: 0
+save_trajectories: false  # store per-trial joint/head/ball paths in trajectories/*.npz
+progress: true          # progress bar
+sweep_name: sweep       # multirun directory: multirun/<sweep_name>
+
+predictor:
+  model: ballistic      # the controllers' ball predictor: ballistic (paper) | drag
+
+loop:
+  time_limit_s: 1.6
+  latency_mode: measured  # measured | modelled (bit-reproducible)
+  modelled_latency_s: 0.001
+  catch_source: truth     # truth (sim ground truth) | proximity (sensor)
+  floor_stop_s: 0.1
+
+hydra:
+  job:
+    config:
+      override_dirname:
+        exclude_keys: [controller, thrower, backend, seed, trials, progress, start_trial,
+                       save_trajectories, sweep_name, hydra.launcher, hydra/launcher,
+                       hydra.launcher.n_jobs, experiment, +experiment]
+  run:
+    dir: outputs/${controller.name}/${thrower.name}/${backend.name}/seed${seed}/${hydra:job.override_dirname}
+  sweep:
+    dir: multirun/${sweep_name}
+    subdir: ${controller.name}/${thrower.name}/${backend.name}/seed${seed}/${hydra:job.override_dirname}
+  callbacks:
+    aggregate_sweep:
+      _target_: harness.sweep.AggregateSweepCallback

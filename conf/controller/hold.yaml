@@ -1,0 +1,5 @@
+# Baseline: hold the home pose for the whole trial.
+defaults:
+  - base_hold
+  - _self_
+name: hold

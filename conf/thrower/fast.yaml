@@ -1,0 +1,29 @@
+# Distribution shift (i): the mechanical thrower set faster, ~4.7 m/s horizontal (paper), all
+# else as mechanical.yaml. With the same elevation the ball arrives higher: it crosses
+# x = 0.3 m at ~1.50 m (~5.35 m/s, ~0.85 s to x = 0), still in reach.
+defaults:
+  - base_thrower
+  - _self_
+name: fast
+release_distance_m: 3.9
+release_distance_std_m: 0.01
+release_lateral_m: 0.0
+release_lateral_std_m: 0.01
+release_height_m: 0.7
+release_height_std_m: 0.01
+speed_mps: 4.7           # horizontal speed at release (m/s)
+speed_std_mps: 0.05
+elevation_deg: 46.0
+elevation_std_deg: 0.4
+yaw_min_deg: -6.0
+yaw_max_deg: 6.3
+yaw_deg: .nan            # set (e.g. thrower.yaw_deg=-9.5) to fix the commanded yaw
+right_fraction: 0.6      # P(right side, yaw < 0); -1 = plain uniform over the range
+yaw_std_deg: 0.3
+spin_mean_rps: 5.0       # + = backspin (rev/s)
+spin_std_rps: 1.0
+spin_axis_std_deg: 5.0
+aim_height_m: .nan       # a machine does not aim
+aim_height_std_m: 0.0
+aim_x_m: 0.3
+min_window_s: 0.04

@@ -1,0 +1,36 @@
+"""``python -m harness``: the Hydra entry point (composition root).
+
+Examples::
+
+    python -m harness controller=sqp thrower=slow trials=200
+    python -m harness -m controller=sqp,bgs,hybrid thrower=mechanical,slow,fast,hand_lob
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from harness.config import ConfigError, register, validate
+
+register()
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    try:
+        run = validate(cfg)
+    except ConfigError as exc:
+        print(f"config error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+    from harness.run import run_job
+
+    run_job(run, Path(HydraConfig.get().runtime.output_dir))
+
+
+if __name__ == "__main__":
+    main()

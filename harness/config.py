@@ -1,0 +1,229 @@
+"""Hydra schemas: every config group is validated by a dataclass in the ConfigStore.
+
+The domain modules own frozen config dataclasses with a ``validate()`` that names the field and
+its allowed range (``ThrowerConfig``, ``PerceptionConfig``, ``SimConfig``, ...). Frozen
+dataclasses cannot be used as Hydra schemas directly (OmegaConf marks them read-only, which
+forbids command-line overrides), so :func:`schema_of` derives a mutable twin with the same
+fields and types, registered here. After composition :func:`validate` turns every group back
+into its frozen domain object, which runs the range checks before any trial starts.
+
+Only the composition root (``harness.__main__``, ``harness.train``, tests) imports this module,
+since it names the controller and backend packages.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import typing
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from harness.ball import BallParams
+from harness.loop import LoopConfig
+
+
+class ConfigError(ValueError):
+    """A config value outside its allowed range (raised before any trial runs)."""
+
+
+_SCHEMAS: dict[str, type] = {}  # schema class name -> frozen domain class
+
+
+def schema_of(cls: type, target: str | None = None) -> type:
+    """A mutable dataclass twin of the frozen dataclass ``cls`` (nested dataclasses too).
+
+    The twin is a module attribute of ``harness.config`` (named ``<Class>Schema``, or
+    ``<Class>Schema_<target>``) so that configs pickle across processes (joblib launcher).
+    """
+    name = cls.__name__ + "Schema" + (("_" + target.replace(".", "_")) if target else "")
+    if name in globals():
+        return globals()[name]
+    hints = typing.get_type_hints(cls)
+    fields: list[tuple] = []
+    if target is not None and "_target_" not in {f.name for f in dataclasses.fields(cls)}:
+        fields.append(("_target_", str, dataclasses.field(default=target)))
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            sub = schema_of(tp)
+            fields.append((f.name, sub, dataclasses.field(default_factory=sub)))
+        elif f.default is not dataclasses.MISSING:
+            fields.append((f.name, tp, dataclasses.field(default=f.default)))
+        elif f.default_factory is not dataclasses.MISSING:
+            fields.append((f.name, tp, dataclasses.field(default_factory=f.default_factory)))
+        else:
+            fields.append((f.name, tp, dataclasses.field(default=MISSING)))
+    schema = dataclasses.make_dataclass(name, fields)
+    schema.__module__ = __name__
+    globals()[name] = schema
+    _SCHEMAS[name] = cls
+    return schema
+
+
+def to_domain(cls: type, values: dict) -> Any:
+    """Build the frozen ``cls`` (recursively) from a plain dict; runs its validation."""
+    hints = typing.get_type_hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name not in values:
+            continue
+        v = values[f.name]
+        tp = hints[f.name]
+        kwargs[f.name] = to_domain(tp, v) if dataclasses.is_dataclass(tp) and isinstance(v, dict) else v
+    return cls(**kwargs)
+
+
+@dataclass
+class PredictorSchema:
+    model: str = "ballistic"  # "ballistic" (the paper's Newtonian predictor) | "drag"
+
+
+@dataclass
+class RootSchema:
+    controller: Any = MISSING
+    thrower: Any = MISSING
+    backend: Any = MISSING
+    ball: Any = MISSING
+    predictor: PredictorSchema = field(default_factory=PredictorSchema)
+    loop: Any = field(default_factory=lambda: schema_of(LoopConfig)())
+    trials: int = 20
+    seed: int = 0
+    start_trial: int = 0
+    save_trajectories: bool = False
+    progress: bool = True
+    sweep_name: str = "sweep"
+
+
+def _groups() -> dict[str, dict[str, tuple[type, str | None]]]:
+    """group -> {schema name: (domain class, _target_ or None)}."""
+    from controllers.hold import HoldConfig
+    from harness.throws import ThrowerConfig
+    from sim.backend import SimConfig
+
+    groups: dict[str, dict[str, tuple[type, str | None]]] = {
+        "controller": {"base_hold": (HoldConfig, "controllers.hold.HoldController")},
+        "thrower": {"base_thrower": (ThrowerConfig, None)},
+        "backend": {"base_sim": (SimConfig, "sim.backend.PyBulletBackend")},
+        "ball": {"base_ball": (BallParams, None)},
+    }
+    try:
+        from controllers.sqp import SQPConfig
+
+        groups["controller"]["base_sqp"] = (SQPConfig, "controllers.sqp.SQPController")
+    except ImportError:
+        pass
+    try:
+        from controllers.bgs import BGSControllerConfig
+
+        groups["controller"]["base_bgs"] = (BGSControllerConfig, "controllers.bgs.BGSController")
+    except ImportError:
+        pass
+    return groups
+
+
+_REGISTERED = False
+
+
+def register() -> None:
+    """Store every schema in Hydra's ConfigStore (idempotent)."""
+    global _REGISTERED
+    if _REGISTERED:
+        return
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=RootSchema)
+    for group, entries in _groups().items():
+        for name, (cls, target) in entries.items():
+            cs.store(group=group, name=name, node=schema_of(cls, target))
+    _REGISTERED = True
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """The validated run: frozen domain configs for every group."""
+
+    controller: Any
+    thrower: Any
+    backend: Any
+    ball: BallParams
+    predictor_model: str
+    loop: LoopConfig
+    trials: int
+    seed: int
+    start_trial: int
+    save_trajectories: bool
+    progress: bool
+    controller_target: str
+    backend_target: str
+    config_hash: str
+
+
+def _domain_of(node: DictConfig, group: str) -> Any:
+    schema = OmegaConf.get_type(node)
+    cls = _SCHEMAS.get(getattr(schema, "__name__", ""))
+    if cls is None:
+        raise ConfigError(f"{group}: config has no registered schema (add `defaults: [base_...]`)")
+    values = OmegaConf.to_container(node, resolve=True)
+    values.pop("_target_", None)
+    try:
+        return to_domain(cls, values)
+    except (ValueError, TypeError) as exc:
+        msg = str(exc)
+        if not msg.startswith(group):
+            msg = f"{group}: {msg}"
+        raise ConfigError(msg) from exc
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """Hash of everything that changes a trial's result (not trials/progress/start_trial)."""
+    container = OmegaConf.to_container(cfg, resolve=True)
+    for key in ("trials", "progress", "start_trial", "save_trajectories", "sweep_name", "hydra"):
+        container.pop(key, None)
+    blob = json.dumps(container, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def validate(cfg: DictConfig) -> RunConfig:
+    """Validate a composed config; raises ConfigError naming the field and its allowed range."""
+    if cfg.trials < 1 or cfg.trials > 1_000_000:
+        raise ConfigError(f"trials must be in [1, 1000000], got {cfg.trials}")
+    if cfg.seed < 0 or cfg.seed >= 2**32:
+        raise ConfigError(f"seed must be in [0, 2**32), got {cfg.seed}")
+    if cfg.start_trial < 0:
+        raise ConfigError(f"start_trial must be >= 0, got {cfg.start_trial}")
+    if cfg.predictor.model not in ("ballistic", "drag"):
+        raise ConfigError(
+            f"predictor.model must be one of ['ballistic', 'drag'], got {cfg.predictor.model!r}"
+        )
+    loop = _domain_of(cfg.loop, "loop")
+    return RunConfig(
+        controller=_domain_of(cfg.controller, "controller"),
+        thrower=_domain_of(cfg.thrower, "thrower"),
+        backend=_domain_of(cfg.backend, "backend"),
+        ball=_domain_of(cfg.ball, "ball"),
+        predictor_model=cfg.predictor.model,
+        loop=loop,
+        trials=int(cfg.trials),
+        seed=int(cfg.seed),
+        start_trial=int(cfg.start_trial),
+        save_trajectories=bool(cfg.save_trajectories),
+        progress=bool(cfg.progress),
+        controller_target=cfg.controller._target_,
+        backend_target=cfg.backend._target_,
+        config_hash=config_hash(cfg),
+    )
+
+
+def __getattr__(name: str):
+    """Schemas are created by :func:`register`; unpickling one in a fresh worker process
+    (joblib launcher) looks it up here first, so register on demand."""
+    if "Schema" in name:
+        register()
+        RootSchema()  # creates the nested LoopConfig schema
+        if name in globals():
+            return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,248 @@
+"""The trial loop: the only place where a controller meets a backend.
+
+``backend.reset(throw)``, ``controller.reset(obs)``, then at 75 Hz: observation ->
+``controller.act`` -> ``backend.step``, until the outcome is decided or the time limit.
+
+Latency is charged to the clock: the previous command keeps running while the controller
+computes (``compute_time_s`` passed to ``Backend.step``). A call longer than one control period
+is a deadline miss: the loop then holds the previous command for the whole periods the call
+overran (the observations of those ticks are never seen by the controller, as on a synchronous
+robot loop) and applies the late command in the following period. ``latency_mode="measured"``
+charges the measured wall time of each call; ``"modelled"`` charges a fixed
+``modelled_latency_s`` so runs are bit-reproducible.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.metrics import HOLD_S, trial_metrics
+from harness.protocols import (
+    CONTROL_PERIOD_S,
+    Backend,
+    Command,
+    Controller,
+    EpisodeTrace,
+    Observation,
+    Outcome,
+    ThrowSpec,
+)
+from harness.records import TrialRecord, finite_or_nan, git_commit, package_version
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Hydra schema ``loop``."""
+
+    time_limit_s: float = 1.6  # s after release; the ball passes the robot at ~0.8-1.0 s
+    latency_mode: str = "measured"  # "measured" | "modelled"
+    modelled_latency_s: float = 0.001  # s charged per controller call in "modelled" mode
+    catch_source: str = "truth"  # "truth" (sim) | "proximity" (the sensor; hardware)
+    floor_stop_s: float = 0.1  # stop once the ball has lain on the floor this long
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        if not (0.1 <= self.time_limit_s <= 10.0):
+            raise ValueError(f"loop.time_limit_s must be in [0.1, 10] s, got {self.time_limit_s}")
+        if self.latency_mode not in ("measured", "modelled"):
+            raise ValueError(
+                f"loop.latency_mode must be one of ['measured', 'modelled'], got {self.latency_mode!r}"
+            )
+        if not (0.0 <= self.modelled_latency_s <= 1.0):
+            raise ValueError(
+                f"loop.modelled_latency_s must be in [0, 1] s, got {self.modelled_latency_s}"
+            )
+        if self.catch_source not in ("truth", "proximity"):
+            raise ValueError(
+                f"loop.catch_source must be one of ['truth', 'proximity'], got {self.catch_source!r}"
+            )
+        if self.floor_stop_s < 0:
+            raise ValueError(f"loop.floor_stop_s must be >= 0, got {self.floor_stop_s}")
+
+
+@dataclass(frozen=True)
+class RunIdentity:
+    """What a record says about the run it belongs to."""
+
+    seed: int
+    controller: str
+    thrower: str
+    backend: str
+    config_hash: str
+
+
+class _TraceBuilder:
+    def __init__(self, fk):
+        self._fk = fk
+        self.rows: dict[str, list] = {k: [] for k in EpisodeTrace.__dataclass_fields__}
+
+    def add(self, obs: Observation, cmd: Command, backend: Backend) -> None:
+        truth = backend.ground_truth()
+        r = self.rows
+        r["t"].append(obs.t)
+        r["q_cmd"].append(np.asarray(cmd.q, dtype=float))
+        r["qd_cmd"].append(np.asarray(cmd.qd, dtype=float))
+        r["q"].append(obs.q)
+        r["qd"].append(obs.qd)
+        if truth is not None:
+            r["head_pos"].append(truth.head_pos)
+            r["head_rot"].append(truth.head_rot)
+            r["ball_pos"].append(truth.ball_pos)
+            r["ball_vel"].append(truth.ball_vel)
+            r["in_pocket"].append(truth.ball_in_pocket)
+        else:
+            p, rot = self._fk(obs.q)
+            r["head_pos"].append(p)
+            r["head_rot"].append(rot)
+            r["ball_pos"].append(np.full(3, np.nan))
+            r["ball_vel"].append(np.full(3, np.nan))
+            r["in_pocket"].append(obs.proximity)
+        r["proximity"].append(obs.proximity)
+        r["fault"].append(obs.fault is not None)
+
+    def build(self) -> EpisodeTrace:
+        return EpisodeTrace(**{k: np.asarray(v) for k, v in self.rows.items()})
+
+
+def run_episode(
+    controller: Controller,
+    backend: Backend,
+    throw: ThrowSpec,
+    fk,
+    cfg: LoopConfig,
+) -> tuple[EpisodeTrace, dict]:
+    """Run one throw; returns the trace and loop statistics (act times, deadline misses, error)."""
+    obs = backend.reset(throw)
+    controller.reset(obs)
+    trace = _TraceBuilder(fk)
+    prev = Command(q=np.asarray(obs.q, dtype=float).copy(), qd=np.zeros_like(obs.q))
+    trace.add(obs, prev, backend)
+    act_times: list[float] = []
+    deadline_misses = 0
+    error = ""
+    need_hold = int(math.floor(HOLD_S / CONTROL_PERIOD_S + 1e-9)) + 1
+    held = 0
+    floor_ticks = 0
+    while obs.t < cfg.time_limit_s - 1e-9:
+        start = time.perf_counter()
+        try:
+            cmd = controller.act(obs)
+        except Exception as exc:  # a controller bug must not crash a sweep: record it
+            error = f"{type(exc).__name__}: {exc}"
+            break
+        measured = time.perf_counter() - start
+        act_times.append(measured)
+        compute = measured if cfg.latency_mode == "measured" else cfg.modelled_latency_s
+        overrun = int(compute // CONTROL_PERIOD_S)
+        if overrun:
+            deadline_misses += 1
+            for _ in range(overrun):
+                obs = backend.step(prev, CONTROL_PERIOD_S)
+                trace.add(obs, prev, backend)
+            compute -= overrun * CONTROL_PERIOD_S
+        obs = backend.step(cmd, compute)
+        trace.add(obs, cmd, backend)
+        prev = cmd
+        if obs.fault is not None:
+            break
+        truth = backend.ground_truth()
+        in_pocket = truth.ball_in_pocket if (truth is not None and cfg.catch_source == "truth") else obs.proximity
+        held = held + 1 if in_pocket else 0
+        if held >= need_hold:
+            break  # caught: the outcome is decided
+        if truth is not None:
+            floor_ticks = floor_ticks + 1 if truth.ball_on_floor else 0
+            if floor_ticks * CONTROL_PERIOD_S >= cfg.floor_stop_s or truth.ball_pos[0] < -1.5:
+                break
+    return trace.build(), {
+        "act_times": act_times,
+        "deadline_misses": deadline_misses,
+        "error": error,
+    }
+
+
+def run_trial(
+    controller: Controller,
+    backend: Backend,
+    throw: ThrowSpec,
+    robot,
+    cfg: LoopConfig,
+    identity: RunIdentity,
+) -> tuple[TrialRecord, EpisodeTrace | None]:
+    """One trial -> its record (and trace). Unreachable throws are recorded, not run."""
+    wall = time.perf_counter()
+    trace = None
+    stats_loop = {"act_times": [], "deadline_misses": 0, "error": ""}
+    if throw.reachable:
+        trace, stats_loop = run_episode(controller, backend, throw, robot.fk, cfg)
+        m = trial_metrics(trace, robot.q_min, robot.q_max, robot.qd_max, robot.qdd_max, cfg.catch_source)
+        stats = controller.stats()
+        outcome = m.outcome
+        if stats_loop["error"]:
+            outcome = Outcome.SOLVER_FAIL
+        elif stats.failed and not m.caught:
+            outcome = Outcome.SOLVER_FAIL
+    else:
+        m = None
+        stats = None
+        outcome = Outcome.UNREACHABLE
+    solve_ms = np.asarray(stats.solve_times_s if stats else [], dtype=float) * 1e3
+    act_ms = np.asarray(stats_loop["act_times"], dtype=float) * 1e3
+    v = np.asarray(throw.release_vel)
+    record = TrialRecord(
+        trial=throw.trial,
+        seed=identity.seed,
+        controller=identity.controller,
+        thrower=identity.thrower,
+        backend=identity.backend,
+        outcome=outcome.value,
+        caught=outcome == Outcome.CAUGHT,
+        throw_side=throw.throw_side,
+        catch_side=m.catch_side if (m is not None and outcome == Outcome.CAUGHT) else "",
+        closest_distance_m=finite_or_nan(m.closest_distance_m) if m else float("nan"),
+        catch_time_s=finite_or_nan(m.catch_time_s) if m else float("nan"),
+        reachable=bool(throw.reachable),
+        release_x=throw.release_pos[0],
+        release_y=throw.release_pos[1],
+        release_z=throw.release_pos[2],
+        release_vx=float(v[0]),
+        release_vy=float(v[1]),
+        release_vz=float(v[2]),
+        spin_x=throw.spin[0],
+        spin_y=throw.spin[1],
+        spin_z=throw.spin[2],
+        yaw_deg=throw.yaw_deg,
+        speed_mps=float(np.hypot(v[0], v[1])),
+        intercept_t0=throw.intercept_t0,
+        intercept_t1=throw.intercept_t1,
+        intercept_x=throw.intercept_pos[0],
+        intercept_y=throw.intercept_pos[1],
+        intercept_z=throw.intercept_pos[2],
+        orientation_score=finite_or_nan(m.orientation_score) if m else float("nan"),
+        stability_speed_mps=finite_or_nan(m.stability_speed_mps) if m else float("nan"),
+        position_violations=m.position_violations if m else 0,
+        velocity_violations=m.velocity_violations if m else 0,
+        acceleration_violations=m.acceleration_violations if m else 0,
+        controller_mode=stats.mode if stats else "",
+        n_solves=len(solve_ms),
+        solve_ms_median=float(np.median(solve_ms)) if solve_ms.size else float("nan"),
+        solve_ms_max=float(np.max(solve_ms)) if solve_ms.size else float("nan"),
+        act_ms_median=float(np.median(act_ms)) if act_ms.size else float("nan"),
+        act_ms_max=float(np.max(act_ms)) if act_ms.size else float("nan"),
+        deadline_misses=int(stats_loop["deadline_misses"]),
+        n_ticks=int(len(trace.t)) if trace is not None else 0,
+        status_counts=json.dumps(dict(sorted((stats.status_counts if stats else {}).items()))),
+        error=stats_loop["error"],
+        wall_s=time.perf_counter() - wall,
+        config_hash=identity.config_hash,
+        package_version=package_version(),
+        git_commit=git_commit(),
+    )
+    return record, trace

@@ -1,0 +1,273 @@
+"""Read what the report is made of: trial records of runs and sweeps, and training logs.
+
+Nothing is re-run. A directory given on the command line may be
+
+* a single run directory (it holds ``trials.parquet``),
+* a sweep directory (job directories ``controller/thrower/backend/seedN/<overrides>/`` below it,
+  each with ``trials.parquet`` and ``job_status.json``), read job by job with
+  :func:`harness.sweep.collect` so that one job with refused records does not hide the others,
+* a directory holding training logs (``train_log.csv`` / ``train_log.jsonl``,
+  :mod:`reports.training_log`),
+
+or any mix; several directories are merged.
+
+Labels (the columns the report groups by, added to the records)
+    ``controller``  the record's controller name, plus the job's ``controller.*`` overrides in
+                    brackets (``sqp [controller.horizon=5]``) so that two configurations of one
+                    controller are two rows, never pooled. The record's own name is kept in
+                    ``controller_name``.
+    ``yaw_cmd_deg`` the *commanded* yaw: the job path's override ``thrower.yaw_deg=...``; for
+                    the ``yaw`` thrower without that override, the median realised ``yaw_deg``
+                    of the job's records rounded to 0.1° (the realised yaw carries the
+                    thrower's direction noise; the throw ledger is shared by all controllers,
+                    so they get the same label); NaN otherwise.
+    ``condition``   the thrower, then the commanded yaw (``yaw -9.5°``), then the job's other
+                    overrides in brackets (``mechanical [ball=tennis]``).
+    ``job``         the job's path relative to the given directory (the directory's own name
+                    for a single run), prefixed by the directory's name when several are merged;
+                    ``_job_dir`` is the job's absolute path (trajectories are at
+                    ``_job_dir/trajectories/NNNNN.npz``).
+
+Duplicates: when merged directories hold the same trial (backend, controller, condition, seed,
+trial) twice, the first directory's row is kept and the drop is listed as a problem.
+
+Problems never crash the report: records of another schema version are refused
+(``harness.records.read_trials`` raises ValueError), unreadable logs are skipped, and jobs that
+did not complete are listed; each problem is a line in :attr:`ReportData.problems`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from harness.records import TRIALS_FILE
+from harness.run import JOB_STATUS
+from harness.sweep import collect, find_jobs
+from reports.training_log import (
+    TrainingLog,
+    TrainingLogError,
+    find_training_logs,
+    read_training_log,
+)
+
+# Conditions in the order of the paper's figures; the rest sort after these, by name.
+THROWER_ORDER = ("slow", "mechanical", "fast", "hand_lob", "yaw")
+_OVERRIDE_ITEM = re.compile(r"^[+~]{0,2}[A-Za-z_][\w.\-/]*=.*$")
+
+
+class NothingToReport(RuntimeError):
+    """No usable trial records or training logs in the given directories (exit code 2)."""
+
+
+@dataclass(frozen=True)
+class Incomplete:
+    """A job that did not complete (its finished trials, if any, are still reported)."""
+
+    job: str
+    status: str
+    finished_trials: int | None
+    error: str
+
+
+@dataclass
+class ReportData:
+    trials: pd.DataFrame  # every usable trial, with the label columns above
+    logs: list[TrainingLog] = field(default_factory=list)
+    incomplete: list[Incomplete] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)  # refused records, broken logs, duplicates
+    sources: list[str] = field(default_factory=list)
+
+    @property
+    def has_trials(self) -> bool:
+        return len(self.trials) > 0
+
+
+def parse_overrides(job_path: Path) -> dict[str, str]:
+    """Hydra ``override_dirname`` items (``key=value`` joined by commas) found in the path's
+    components, e.g. ``.../seed0/thrower.yaw_deg=-9.5`` -> ``{"thrower.yaw_deg": "-9.5"}``."""
+    out: dict[str, str] = {}
+    for part in Path(job_path).parts:
+        if "=" not in part:
+            continue
+        items = part.split(",")
+        if not all(_OVERRIDE_ITEM.match(it) for it in items):
+            continue
+        for it in items:
+            key, value = it.split("=", 1)
+            out[key.lstrip("+~")] = value
+    return out
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def label_job(df: pd.DataFrame, job_path: Path) -> pd.DataFrame:
+    """Add controller/condition/yaw labels (module docstring) to one job's records."""
+    df = df.copy()
+    overrides = parse_overrides(job_path)
+    ctrl_ov = {k: v for k, v in overrides.items() if k.startswith("controller.")}
+    other_ov = {k: v for k, v in overrides.items() if not k.startswith("controller.") and k != "thrower.yaw_deg"}
+    df.insert(0, "controller_name", df["controller"].astype(str))
+    suffix = f" [{','.join(f'{k}={v}' for k, v in sorted(ctrl_ov.items()))}]" if ctrl_ov else ""
+    df["controller"] = df["controller_name"] + suffix
+    yaw = _float(overrides["thrower.yaw_deg"]) + 0.0 if "thrower.yaw_deg" in overrides else math.nan
+    df["yaw_source"] = "override" if math.isfinite(yaw) else ""
+    if not math.isfinite(yaw) and len(df) and (df["thrower"].astype(str) == "yaw").all():
+        realised = pd.to_numeric(df["yaw_deg"], errors="coerce").dropna()
+        if len(realised):
+            yaw = round(float(realised.median()), 1) + 0.0  # + 0.0: no "-0.0"
+            df["yaw_source"] = "median realised"
+    df["yaw_cmd_deg"] = yaw
+    cond = df["thrower"].astype(str)
+    if math.isfinite(yaw):
+        cond = cond + f" {yaw:+.1f}°"
+    if other_ov:
+        cond = cond + f" [{','.join(f'{k}={v}' for k, v in sorted(other_ov.items()))}]"
+    df["condition"] = cond
+    return df
+
+
+def condition_sort_key(condition: str, thrower: str, yaw: float) -> tuple:
+    rank = THROWER_ORDER.index(thrower) if thrower in THROWER_ORDER else len(THROWER_ORDER)
+    return (rank, thrower, -math.inf if not math.isfinite(yaw) else yaw, condition)
+
+
+def ordered_conditions(trials: pd.DataFrame) -> list[str]:
+    """Conditions in figure order: slow, mechanical, fast, hand_lob, yaw by angle, the rest."""
+    if not len(trials):
+        return []
+    first = trials.drop_duplicates("condition")
+    keys = {
+        r.condition: condition_sort_key(r.condition, str(r.thrower), float(r.yaw_cmd_deg))
+        for r in first.itertuples()
+    }
+    return sorted(keys, key=keys.get)
+
+
+def _join(label: str, rel: str) -> str:
+    rel = "" if rel == "." else rel
+    return f"{label}/{rel}" if label and rel else (label or rel)
+
+
+def _job_status(job: Path) -> tuple[str, int | None, str]:
+    path = job / JOB_STATUS
+    if not path.exists():
+        return ("unknown", None, "")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        return ("unreadable", None, f"{JOB_STATUS}: {exc}")
+    error = str(data.get("error", "") or "")
+    finished = data.get("finished_trials")
+    return (str(data.get("status", "unknown")), int(finished) if finished is not None else None, error)
+
+
+def _load_records(root: Path, label: str, data: ReportData, frames: list[pd.DataFrame]) -> int:
+    """Read every job under ``root``; returns the number of jobs found."""
+    jobs = find_jobs(root)
+    for job in jobs:
+        rel = job.relative_to(root).as_posix()
+        name = _join(label, rel) or root.resolve().name
+        status, finished, error = _job_status(job)
+        if (job / TRIALS_FILE).exists():
+            try:
+                res = collect(job)
+            except ValueError as exc:  # records of another schema version (read_trials)
+                data.problems.append(f"refused {name}: {exc}")
+                continue
+            except Exception as exc:  # noqa: BLE001 - an unreadable table must not stop the report
+                data.problems.append(f"could not read {name}: {type(exc).__name__}: {exc}")
+                continue
+            # collect(job) sees the job itself as "."; its `incomplete` carries the job status
+            for _, st in res.incomplete:
+                data.incomplete.append(Incomplete(name, st, finished, error))
+            df = res.trials.drop(columns="job")
+            df = label_job(df, job)
+            df.insert(0, "job", name)
+            df["_job_dir"] = str(job.resolve())
+            frames.append(df)
+        elif status != "complete":
+            data.incomplete.append(Incomplete(name, status, finished if finished is not None else 0, error))
+    return len(jobs)
+
+
+def load_dirs(dirs: list[Path], exclude: Path | None = None) -> ReportData:
+    """Load and merge the given directories. Raises :class:`NothingToReport` when a directory
+    does not exist or holds nothing a report is made of, or when nothing usable remains."""
+    data = ReportData(trials=pd.DataFrame())
+    frames: list[pd.DataFrame] = []
+    dirs = [Path(d) for d in dirs]
+    names = [d.resolve().name or str(d) for d in dirs]
+    for d, name in zip(dirs, names, strict=True):
+        # job labels: relative to the directory, prefixed by its name when several are merged
+        if len(dirs) == 1:
+            label = ""
+        elif names.count(name) == 1:
+            label = name
+        else:
+            label = str(d)
+        data.sources.append(str(d))
+        if not d.is_dir():
+            raise NothingToReport(f"{d}: no such directory")
+        n_jobs = _load_records(d, label, data, frames)
+        logs = find_training_logs(d, exclude=exclude)
+        for p in logs:
+            run = _join(label, p.parent.relative_to(d).as_posix()) or d.resolve().name
+            try:
+                data.logs.append(read_training_log(p, run=run))
+            except TrainingLogError as exc:
+                data.problems.append(f"skipped training log: {exc}")
+        if n_jobs == 0 and not logs:
+            raise NothingToReport(
+                f"{d}: nothing to report: no trial records ({TRIALS_FILE}), sweep jobs "
+                f"({JOB_STATUS}) or training logs (train_log.csv / train_log.jsonl) under it"
+            )
+    if frames:
+        trials = pd.concat(frames, ignore_index=True)
+        key = ["backend", "controller", "condition", "seed", "trial"]
+        dup = trials.duplicated(key, keep="first")
+        if dup.any():
+            jobs = sorted(set(trials.loc[dup, "job"]))
+            data.problems.append(
+                f"dropped {int(dup.sum())} duplicate trial(s) (same backend, controller, condition, "
+                f"seed and trial as an earlier directory) from: {', '.join(jobs)}"
+            )
+            trials = trials.loc[~dup].reset_index(drop=True)
+        data.trials = trials
+    if not data.has_trials and not data.logs:
+        lines = [*data.problems, *(f"{i.job}: {i.status}" for i in data.incomplete)]
+        detail = ("; ".join(lines)) if lines else "no records"
+        raise NothingToReport(f"no usable trial records or training logs ({detail})")
+    return data
+
+
+def trace_path(row) -> Path:
+    """Where a trial's saved EpisodeTrace lives (it may not exist)."""
+    return Path(row["_job_dir"]) / "trajectories" / f"{int(row['trial']):05d}.npz"
+
+
+def has_trace(row) -> bool:
+    return trace_path(row).is_file()
+
+
+def controllers_in_order(trials: pd.DataFrame) -> list[str]:
+    return sorted(set(trials["controller"])) if len(trials) else []
+
+
+def reachable_mask(df: pd.DataFrame) -> np.ndarray:
+    """The harness.stats convention: unreachable throws are not trials of the controller."""
+    mask = df["outcome"].astype(str) != "unreachable"
+    if "reachable" in df:
+        mask &= df["reachable"].fillna(True).astype(bool)
+    return mask.to_numpy()

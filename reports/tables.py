@@ -1,0 +1,332 @@
+"""Report tables: built with :mod:`harness.stats` (never re-implemented here) and written as CSV
+(raw numbers, machine-readable), LaTeX (formatted cells, booktabs) and Markdown.
+
+Every formatted cell (percentages, "95% CI", p-values, "—" for empty bins) comes from
+:func:`harness.stats.format_markdown`; the LaTeX and HTML writers parse its output back into
+cells, so the three renderings always agree. ``pandas.DataFrame.to_latex`` needs jinja2, which
+the project does not depend on, hence the small tabular writer :func:`latex_tabular`.
+
+Tables
+    catch_rate      long: backend, controller, condition, thrower, yaw_cmd_deg, split, n, caught,
+                    rate, ci_low, ci_high (:func:`harness.stats.sweep_table` per cell)
+    catch_matrix    controller (× backend) by condition: catch rate, CP 95% CI and n
+    sides           per cell: rate by throw side, share of catches by catch pose
+    paired          exact McNemar on throws shared by two controllers (same backend, thrower,
+                    condition, (seed, trial)); Holm across conditions per controller pair
+    unpaired        Fisher (or Barnard) exact, where two samples share no throws: two
+                    controllers that ran different ledgers, or one controller on two backends
+    latency         per controller: solve / act time, deadline misses vs the 13.3 ms budget
+    incomplete      jobs that did not complete
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from harness.protocols import CONTROL_PERIOD_S
+from harness.records import atomic_write_text
+from harness.stats import format_markdown, holm, mcnemar_table, sweep_table, unpaired_test
+from reports.load import Incomplete, ordered_conditions
+
+BUDGET_MS = 1000.0 * CONTROL_PERIOD_S  # 13.33 ms at 75 Hz
+DASH = "—"
+
+
+# --------------------------------------------------------------------------------------------
+# Builders
+# --------------------------------------------------------------------------------------------
+
+
+def _condition_meta(trials: pd.DataFrame) -> pd.DataFrame:
+    return trials.drop_duplicates("condition")[["condition", "thrower", "yaw_cmd_deg"]]
+
+
+def _order(df: pd.DataFrame, conditions: list[str], extra: list[str]) -> pd.DataFrame:
+    rank = {c: i for i, c in enumerate(conditions)}
+    df = df.copy()
+    df["_rank"] = df["condition"].map(rank)
+    df = df.sort_values(["_rank", *extra], kind="stable").drop(columns="_rank")
+    return df.reset_index(drop=True)
+
+
+def catch_rate_table(trials: pd.DataFrame) -> pd.DataFrame:
+    """:func:`harness.stats.sweep_table` per (backend, controller, condition), in figure order."""
+    table = sweep_table(trials, by=["backend", "controller", "condition"])
+    table = table.merge(_condition_meta(trials), on="condition", how="left")
+    cols = ["backend", "controller", "condition", "thrower", "yaw_cmd_deg",
+            "split", "n", "caught", "rate", "ci_low", "ci_high"]  # fmt: skip
+    table = table[cols]
+    split_rank = {s: i for i, s in enumerate(table["split"].drop_duplicates())}
+    table["_s"] = table["split"].map(split_rank)
+    out = _order(table, ordered_conditions(trials), ["backend", "controller", "_s"])
+    return out.drop(columns="_s")
+
+
+def rate_cell(row: pd.Series | dict) -> str:
+    """'85.0% (78.1–90.3%, n=120)' for a summary row; '—' for an empty bin."""
+    if int(row["n"]) == 0:
+        return DASH
+    header, rows = formatted_cells(pd.DataFrame([dict(row)])[["n", "rate", "ci_low", "ci_high"]])
+    cells = dict(zip(header, rows[0], strict=True))
+    return f"{cells['rate']} ({cells['95% CI']}, n={int(row['n'])})"
+
+
+def catch_matrix(catch: pd.DataFrame) -> pd.DataFrame:
+    """Wide table of the ``split == "all"`` rows: one row per (backend, controller), one column
+    per condition; a condition a controller never ran is "—"."""
+    allrows = catch.loc[catch["split"] == "all"]
+    conditions = list(dict.fromkeys(allrows["condition"]))
+    rows = []
+    for (backend, controller), g in allrows.groupby(["backend", "controller"], sort=True):
+        cells = {r["condition"]: rate_cell(r) for _, r in g.iterrows()}
+        rows.append({"backend": backend, "controller": controller,
+                     **{c: cells.get(c, DASH) for c in conditions}})  # fmt: skip
+    return pd.DataFrame(rows, columns=["backend", "controller", *conditions])
+
+
+def sides_table(catch: pd.DataFrame) -> pd.DataFrame:
+    """Per cell: overall rate, rate by throw side, share of catches by catch pose, unreachable."""
+    labels = {
+        "all": "all throws",
+        "throw_side=left": "thrown left",
+        "throw_side=right": "thrown right",
+        "catch_side=left": "caught left (share)",
+        "catch_side=right": "caught right (share)",
+    }
+    rows = []
+    for (cond, backend, controller), g in catch.groupby(["condition", "backend", "controller"], sort=False):
+        by = {r["split"]: r for _, r in g.iterrows()}
+        row = {"backend": backend, "controller": controller, "condition": cond}
+        for split, name in labels.items():
+            row[name] = rate_cell(by[split]) if split in by else DASH
+        row["unreachable"] = int(by["unreachable"]["n"]) if "unreachable" in by else 0
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def paired_comparisons(trials: pd.DataFrame) -> pd.DataFrame:
+    """:func:`harness.stats.mcnemar_table` within (backend, thrower, condition).
+
+    Conditions where the two controllers share no throw (n_pairs = 0) are dropped here (they are
+    compared by :func:`unpaired_comparisons`) and ``p_holm`` is recomputed with
+    :func:`harness.stats.holm` over the remaining conditions of each controller pair, so an empty
+    comparison (p = 1) does not inflate the Holm family.
+    """
+    table = mcnemar_table(trials, by=("backend", "thrower", "condition"))
+    if not len(table):
+        return table
+    table = table.loc[table["n_pairs"] > 0].copy()
+    for _, idx in table.groupby(["controller_a", "controller_b"], sort=False).groups.items():
+        table.loc[idx, "p_holm"] = holm(table.loc[idx, "p_value"].to_numpy(dtype=float))
+    return _order(table, ordered_conditions(trials), ["backend", "controller_a", "controller_b"])
+
+
+def unpaired_comparisons(
+    trials: pd.DataFrame, catch: pd.DataFrame, paired: pd.DataFrame, method: str = "fisher"
+) -> pd.DataFrame:
+    """Exact unpaired tests where no throw is shared (:func:`harness.stats.unpaired_test`):
+
+    * two controllers on the same backend and condition whose ledgers share no (seed, trial);
+    * one controller on two backends under the same condition (e.g. sim vs hardware).
+
+    ``p_holm``: Holm across conditions for the same pair of samples.
+    """
+    allrows = catch.loc[catch["split"] == "all"].set_index(["backend", "controller", "condition"])
+    shared = set()
+    if len(paired):
+        for r in paired.itertuples():
+            if r.n_pairs > 0:
+                shared.add((r.backend, r.condition, r.controller_a, r.controller_b))
+    rows = []
+
+    def add(kind: str, cond: str, ka: tuple, kb: tuple, label_a: str, label_b: str) -> None:
+        ra, rb = allrows.loc[ka], allrows.loc[kb]
+        res = unpaired_test(int(ra["caught"]), int(ra["n"]), int(rb["caught"]), int(rb["n"]), method=method)
+        rows.append({
+            "comparison": kind, "condition": cond, "a": label_a, "b": label_b,
+            "caught_a": res.k1, "n_a": res.n1, "rate_a": res.rate1,
+            "caught_b": res.k2, "n_b": res.n2, "rate_b": res.rate2,
+            "p_value": res.p_value, "method": res.method,
+        })  # fmt: skip
+
+    for cond in ordered_conditions(trials):
+        sub = allrows.xs(cond, level="condition", drop_level=False)
+        keys = list(sub.index)
+        for backend in sorted({k[0] for k in keys}):
+            ctrls = sorted(k[1] for k in keys if k[0] == backend)
+            for i, ca in enumerate(ctrls):
+                for cb in ctrls[i + 1:]:
+                    if (backend, cond, ca, cb) in shared:
+                        continue
+                    add("controllers, no shared throws", cond, (backend, ca, cond), (backend, cb, cond),
+                        f"{ca} @ {backend}", f"{cb} @ {backend}")
+        for ctrl in sorted({k[1] for k in keys}):
+            backends = sorted(k[0] for k in keys if k[1] == ctrl)
+            for i, ba in enumerate(backends):
+                for bb in backends[i + 1:]:
+                    add("backends", cond, (ba, ctrl, cond), (bb, ctrl, cond), f"{ctrl} @ {ba}", f"{ctrl} @ {bb}")
+    cols = ["comparison", "condition", "a", "b", "caught_a", "n_a", "rate_a", "caught_b", "n_b",
+            "rate_b", "p_value", "p_holm", "method"]  # fmt: skip
+    if not rows:
+        return pd.DataFrame(columns=cols)
+    out = pd.DataFrame(rows)
+    out["p_holm"] = math.nan
+    for _, idx in out.groupby(["a", "b"], sort=False).groups.items():
+        out.loc[idx, "p_holm"] = holm(out.loc[idx, "p_value"].to_numpy(dtype=float))
+    return out[cols]
+
+
+LATENCY_COLUMNS = ("solve_ms_median", "solve_ms_max", "act_ms_median", "act_ms_max")
+
+
+def latency_table(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per (backend, controller): distribution summaries of the per-trial latency statistics
+    (ms; NaN trials, e.g. a controller without a solver, are left out) and deadline misses."""
+    rows = []
+    for (backend, controller), g in trials.groupby(["backend", "controller"], sort=True):
+        row = {"backend": backend, "controller": controller, "trials": len(g)}
+        for col in LATENCY_COLUMNS:
+            x = pd.to_numeric(g[col], errors="coerce").to_numpy(dtype=float)
+            x = x[np.isfinite(x)]
+            stat = "median" if col.endswith("median") else "max"
+            base = col.rsplit("_", 1)[0]  # solve_ms / act_ms
+            if stat == "median":
+                row[f"{base}_median"] = float(np.median(x)) if x.size else math.nan
+            else:
+                row[f"{base}_max_p95"] = float(np.percentile(x, 95)) if x.size else math.nan
+                row[f"{base}_max"] = float(np.max(x)) if x.size else math.nan
+        act_max = pd.to_numeric(g["act_ms_max"], errors="coerce").to_numpy(dtype=float)
+        row["trials_act_over_budget"] = int(np.sum(act_max > BUDGET_MS))
+        misses = pd.to_numeric(g["deadline_misses"], errors="coerce").fillna(0).to_numpy()
+        ticks = pd.to_numeric(g["n_ticks"], errors="coerce").fillna(0).to_numpy()
+        row["deadline_misses"] = int(misses.sum())
+        row["trials_with_miss"] = int(np.sum(misses > 0))
+        row["ticks"] = int(ticks.sum())
+        row["missed_ticks_pct"] = 100.0 * misses.sum() / ticks.sum() if ticks.sum() else math.nan
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def incomplete_table(incomplete: list[Incomplete]) -> pd.DataFrame:
+    rows = []
+    for i in incomplete:
+        err = i.error.strip().splitlines()[0] if i.error.strip() else ""
+        rows.append({"job": i.job, "status": i.status,
+                     "finished_trials": pd.NA if i.finished_trials is None else i.finished_trials,
+                     "error": err[:200]})  # fmt: skip
+    return pd.DataFrame(rows, columns=["job", "status", "finished_trials", "error"])
+
+
+# --------------------------------------------------------------------------------------------
+# Writers
+# --------------------------------------------------------------------------------------------
+
+
+def _split_md_row(line: str) -> list[str]:
+    inner = line.strip()[1:-1]  # drop the outer pipes
+    cells, cur, i = [], [], 0
+    while i < len(inner):
+        ch = inner[i]
+        if ch == "\\" and i + 1 < len(inner) and inner[i + 1] == "|":
+            cur.append("|")
+            i += 2
+            continue
+        if ch == "|":
+            cells.append("".join(cur).strip())
+            cur = []
+        else:
+            cur.append(ch)
+        i += 1
+    cells.append("".join(cur).strip())
+    return cells
+
+
+def formatted_cells(table: pd.DataFrame) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the formatted cells of :func:`harness.stats.format_markdown`."""
+    lines = format_markdown(table).strip().splitlines()
+    header = _split_md_row(lines[0])
+    rows = [_split_md_row(line) for line in lines[2:]]
+    return header, rows
+
+
+def _display(table: pd.DataFrame) -> pd.DataFrame:
+    """Round long floats for display (rates/p/CI columns are formatted by format_markdown)."""
+    t = table.copy()
+    for c in t.columns:
+        if c in ("rate", "rate_a", "rate_b", "ci_low", "ci_high", "p_value", "p_holm"):
+            continue
+        if pd.api.types.is_float_dtype(t[c]):
+            t[c] = t[c].map(lambda v: v if not isinstance(v, float) or math.isnan(v) else round(v, 2))
+    return t
+
+
+_TEX_ESCAPES = {
+    "\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
+    "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}",
+}  # fmt: skip
+
+
+def tex_escape(text: str) -> str:
+    out = "".join(_TEX_ESCAPES.get(ch, ch) for ch in text)
+    out = out.replace("—", "---").replace("–", "--").replace("°", r"$^\circ$")
+    out = out.replace("<", r"$<$").replace(">", r"$>$").replace("×", r"$\times$")
+    return out
+
+
+def latex_tabular(header: list[str], rows: list[list[str]], caption: str | None = None) -> str:
+    """A booktabs ``tabular`` (in a ``table`` float when ``caption`` is given)."""
+    numeric = [bool(rows) and all(_looks_numeric(r[j]) for r in rows) for j in range(len(header))]
+    spec = "".join("r" if num else "l" for num in numeric)
+    lines = [f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
+             " & ".join(tex_escape(h) for h in header) + r" \\", "\\midrule"]  # fmt: skip
+    lines += [" & ".join(tex_escape(c) for c in r) + r" \\" for r in rows]
+    lines += ["\\bottomrule", "\\end{tabular}"]
+    body = "\n".join(lines)
+    if caption:
+        body = "\\begin{table}[htb]\n\\centering\n\\small\n" + body + f"\n\\caption{{{tex_escape(caption)}}}\n\\end{{table}}"
+    return body + "\n"
+
+
+def _looks_numeric(cell: str) -> bool:
+    s = cell.replace("%", "").replace("<", "").strip()
+    if s in ("", DASH):
+        return True
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+@dataclass(frozen=True)
+class WrittenTable:
+    name: str
+    markdown: str
+    header: list[str]
+    rows: list[list[str]]
+    csv: Path
+    tex: Path
+
+
+def write_table(out_dir: Path, name: str, table: pd.DataFrame, caption: str | None = None,
+                csv_table: pd.DataFrame | None = None) -> WrittenTable:
+    """Write ``tables/<name>.csv`` (``csv_table`` or ``table``, raw numbers) and
+    ``tables/<name>.tex`` (formatted cells); return the renderings."""
+    tdir = Path(out_dir) / "tables"
+    tdir.mkdir(parents=True, exist_ok=True)
+    raw = table if csv_table is None else csv_table
+    atomic_write_text(tdir / f"{name}.csv", raw.to_csv(index=False))
+    shown = _display(table)
+    if len(shown):
+        header, rows = formatted_cells(shown)
+        md = format_markdown(shown)
+    else:
+        header, rows = [str(c) for c in shown.columns], []
+        md = "_(no rows)_\n"
+    atomic_write_text(tdir / f"{name}.tex", latex_tabular(header, rows, caption))
+    return WrittenTable(name, md, header, rows, tdir / f"{name}.csv", tdir / f"{name}.tex")

@@ -1,0 +1,335 @@
+"""PyBullet backend: the robot of ``harness/assets/robot.urdf``, a ball, a floor, stereo perception.
+
+Physics runs at ``physics_rate_hz`` (a whole multiple of the 75 Hz control rate). Joint commands
+(q, qd) go through a configurable transport delay to a PD position/velocity motor with the
+URDF's effort (torque) limits; between ticks the position target is extrapolated along the
+commanded velocity (first-order hold), as a (q, qd) command means. The ball feels gravity
+(PyBullet), and drag + Magnus from :func:`harness.ball.aero_force` applied every physics step
+with ``applyExternalForce`` (PyBullet's own damping is off). Contact is rigid; the pocket's
+restitution is sampled per trial from ``[pocket_restitution_min, pocket_restitution_max]`` with
+the trial's own random stream, so every controller faces the same world.
+
+PyBullet has no joint armature, so a URDF arm lacks the reflected rotor inertia that makes a
+geared robot (gear ratios ~100:1) nearly rigid against an impact: with the URDF's torque limits
+alone the 0.8 N s impulse of a caught ball deflects the wrist by ~0.04 rad and its PD
+spring-back throws the ball out of a rigid pocket (measured: 0/12 static catches; 12/12 with
+the limits x3). ``torque_scale`` (default 3) stands in for that stiffness; sweep it.
+
+Restitution in Bullet multiplies the two bodies' coefficients, so the ball's own coefficient is
+1 and the floor / pocket / arm carry the pair's value.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+
+from harness.ball import BallParams, aero_force_point
+from harness.perception import Perception, PerceptionConfig
+from harness.protocols import (
+    CONTROL_PERIOD_S,
+    CONTROL_RATE_HZ,
+    BallEstimate,
+    Command,
+    GroundTruth,
+    Observation,
+    ThrowSpec,
+)
+from harness.robot import load_robot
+from harness.throws import trial_rng
+
+STREAM_WORLD = 101  # trial_rng stream ids of the simulator's own randomness
+STREAM_PERCEPTION = 102
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Hydra schema ``backend=sim`` (and ``sim_shifted``)."""
+
+    name: str = "sim"
+    physics_rate_hz: float = 600.0  # Hz; must be a whole multiple of 75 Hz
+    gui: bool = False  # open the PyBullet window (real-time pacing)
+    pd_delay_s: float = 0.0  # s, command transport delay before the PD loop sees a command
+    position_gain: float = 0.25  # PyBullet POSITION_CONTROL positionGain (Kp, per step)
+    velocity_gain: float = 1.0  # PyBullet POSITION_CONTROL velocityGain (Kd)
+    torque_scale: float = 3.0  # multiplies the URDF effort limits (see the module docstring)
+    pocket_restitution_min: float = 0.0
+    pocket_restitution_max: float = 0.1
+    pocket_friction: float = 0.8
+    rolling_friction: float = 0.002
+    arm_restitution: float = 0.3
+    solver_iterations: int = 30  # Bullet's constraint solver iterations per step
+    drag_scale: float = 1.0  # multiplies the aerodynamic force (sim_shifted changes it)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        ratio = self.physics_rate_hz / CONTROL_RATE_HZ
+        if self.physics_rate_hz <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ValueError(
+                f"backend.physics_rate_hz must be a positive whole multiple of the "
+                f"{CONTROL_RATE_HZ:g} Hz control rate (e.g. 600, 900), got {self.physics_rate_hz}"
+            )
+        if self.physics_rate_hz > 10_000:
+            raise ValueError(f"backend.physics_rate_hz must be <= 10000, got {self.physics_rate_hz}")
+        if not (0.0 <= self.pd_delay_s <= 0.2):
+            raise ValueError(f"backend.pd_delay_s must be in [0, 0.2] s, got {self.pd_delay_s}")
+        for key in ("position_gain", "velocity_gain"):
+            v = getattr(self, key)
+            if not (0.0 < v <= 10.0):
+                raise ValueError(f"backend.{key} must be in (0, 10], got {v}")
+        if not (0.0 < self.torque_scale <= 10.0):
+            raise ValueError(f"backend.torque_scale must be in (0, 10], got {self.torque_scale}")
+        lo, hi = self.pocket_restitution_min, self.pocket_restitution_max
+        if not (0.0 <= lo <= hi <= 1.0):
+            raise ValueError(
+                "backend.pocket_restitution_min/max must satisfy 0 <= min <= max <= 1, "
+                f"got min={lo}, max={hi}"
+            )
+        for key in ("pocket_friction", "rolling_friction", "arm_restitution"):
+            v = getattr(self, key)
+            if not (0.0 <= v <= 2.0):
+                raise ValueError(f"backend.{key} must be in [0, 2], got {v}")
+        if not (1 <= self.solver_iterations <= 500):
+            raise ValueError(f"backend.solver_iterations must be in [1, 500], got {self.solver_iterations}")
+        if not (0.0 <= self.drag_scale <= 5.0):
+            raise ValueError(f"backend.drag_scale must be in [0, 5], got {self.drag_scale}")
+
+
+class PyBulletBackend:
+    """One PyBullet client (DIRECT by default). Implements ``harness.protocols.Backend``."""
+
+    def __init__(self, cfg: SimConfig | None = None, ball: BallParams | None = None, robot=None):
+        cfg = cfg or SimConfig()
+        self.cfg = cfg
+        self.name = cfg.name
+        self.ball_params = ball or BallParams()
+        self.robot = robot or load_robot()
+        self.physics_rate_hz = cfg.physics_rate_hz
+        self.dt = 1.0 / cfg.physics_rate_hz
+        self.substeps = int(round(cfg.physics_rate_hz / CONTROL_RATE_HZ))
+        self.client = p.connect(p.GUI if cfg.gui else p.DIRECT)
+        self.perception = Perception(cfg.perception, self.ball_params)
+        self._force_list = [float(f) for f in self.robot.effort_max * cfg.torque_scale]
+        self._q_lo = [float(x) for x in self.robot.q_min]
+        self._q_hi = [float(x) for x in self.robot.q_max]
+        self._kp = [cfg.position_gain] * 7
+        self._kd = [cfg.velocity_gain] * 7
+        self._pocket_lo = np.asarray(self.robot.pocket_volume[0], dtype=float)
+        self._pocket_hi = np.asarray(self.robot.pocket_volume[1], dtype=float)
+        self._throw: ThrowSpec | None = None
+        self._ball_id = -1
+        self._robot_id = -1
+
+    # -- world construction ------------------------------------------------------------------
+    def _build_world(self, pocket_restitution: float) -> None:
+        c = self.client
+        p.resetSimulation(physicsClientId=c)
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setPhysicsEngineParameter(
+            fixedTimeStep=self.dt,
+            numSubSteps=0,
+            numSolverIterations=self.cfg.solver_iterations,
+            restitutionVelocityThreshold=0.05,
+            # Baumgarte penetration correction adds velocity on impact (a 1 m floor drop
+            # rebounded with e = 0.85 instead of 0.80 at 600 Hz); restitution alone is exact.
+            contactERP=0.0,
+            deterministicOverlappingPairs=1,
+            physicsClientId=c,
+        )
+        floor_shape = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
+        self._floor_id = p.createMultiBody(0, floor_shape, physicsClientId=c)
+        p.changeDynamics(
+            self._floor_id, -1, restitution=self.ball_params.restitution, lateralFriction=0.6,
+            physicsClientId=c,
+        )
+        self._robot_id = p.loadURDF(
+            str(self.robot.urdf_path), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=c,
+        )
+        names = {p.getJointInfo(self._robot_id, j, physicsClientId=c)[1].decode(): j
+                 for j in range(p.getNumJoints(self._robot_id, physicsClientId=c))}
+        link_names = {p.getJointInfo(self._robot_id, j, physicsClientId=c)[12].decode(): j
+                      for j in range(p.getNumJoints(self._robot_id, physicsClientId=c))}
+        self._joints = [names[n] for n in self.robot.joint_names]
+        self._head = link_names[self.robot.head_link]
+        for j in range(-1, p.getNumJoints(self._robot_id, physicsClientId=c)):
+            p.changeDynamics(
+                self._robot_id, j, linearDamping=0.0, angularDamping=0.0,
+                restitution=self.cfg.arm_restitution, physicsClientId=c,
+            )
+            p.setCollisionFilterPair(self._robot_id, self._floor_id, j, -1, 0, physicsClientId=c)
+        p.changeDynamics(
+            self._robot_id, self._head, restitution=pocket_restitution,
+            lateralFriction=self.cfg.pocket_friction, rollingFriction=self.cfg.rolling_friction,
+            spinningFriction=self.cfg.rolling_friction, physicsClientId=c,
+        )
+        b = self.ball_params
+        shape = p.createCollisionShape(p.GEOM_SPHERE, radius=b.radius_m, physicsClientId=c)
+        visual = p.createVisualShape(p.GEOM_SPHERE, radius=b.radius_m, rgbaColor=[1, 0.5, 0, 1],
+                                     physicsClientId=c)
+        self._ball_id = p.createMultiBody(
+            b.mass_kg, shape, visual, basePosition=[0, 0, -10], physicsClientId=c
+        )
+        p.changeDynamics(
+            self._ball_id, -1, restitution=1.0, linearDamping=0.0, angularDamping=0.0,
+            lateralFriction=0.8, rollingFriction=self.cfg.rolling_friction,
+            spinningFriction=self.cfg.rolling_friction, physicsClientId=c,
+        )
+
+    # -- Backend protocol ----------------------------------------------------------------------
+    def home(self) -> np.ndarray:
+        return self.robot.home.copy()
+
+    def reset(self, throw: ThrowSpec, q0: np.ndarray | None = None) -> Observation:
+        """Start a trial from ``q0`` (default: the robot's home pose), robot at rest."""
+        world_rng = trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_WORLD)
+        lo, hi = self.cfg.pocket_restitution_min, self.cfg.pocket_restitution_max
+        self.pocket_restitution = float(world_rng.uniform(lo, hi))
+        self._build_world(self.pocket_restitution)
+        c = self.client
+        q0 = self.robot.home if q0 is None else np.asarray(q0, dtype=float)
+        for j, qj in zip(self._joints, q0):
+            p.resetJointState(self._robot_id, j, float(qj), 0.0, physicsClientId=c)
+        p.resetBasePositionAndOrientation(self._ball_id, throw.release_pos, [0, 0, 0, 1], physicsClientId=c)
+        p.resetBaseVelocity(self._ball_id, throw.release_vel, throw.spin, physicsClientId=c)
+        self._throw = throw
+        self._step_index = 0
+        self.t = 0.0
+        self._set_command(q0, np.zeros(7), 0.0)
+        self._pending: list[tuple[float, Command]] = []
+        self.perception.reset(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_PERCEPTION))
+        self._cams = self.perception.camera_positions()
+        self._apply_motor_targets()
+        self._frames = [0.0] if self.perception.frame_times(-1e-9, 0.0).size else []
+        self._capture_due()
+        self._truth = None
+        return self._observe()
+
+    def step(self, command: Command, compute_time_s: float = 0.0) -> Observation:
+        switch = int(round(min(max(compute_time_s, 0.0), CONTROL_PERIOD_S) / self.dt))
+        self._frames = list(self.perception.frame_times(self.t, self.t + CONTROL_PERIOD_S + 1e-12))
+        for i in range(self.substeps):
+            if i == switch:
+                self._pending.append((self.t + self.cfg.pd_delay_s, command))
+            self._physics_step()
+        if switch >= self.substeps:
+            self._pending.append((self.t + self.cfg.pd_delay_s, command))
+        self._truth = None
+        if self.cfg.gui:
+            time.sleep(CONTROL_PERIOD_S)
+        return self._observe()
+
+    def ground_truth(self) -> GroundTruth:
+        if self._truth is None:
+            self._truth = self._compute_truth()
+        return self._truth
+
+    def close(self) -> None:
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _apply_motor_targets(self) -> None:
+        """PD targets for this physics step: q_cmd + qd_cmd (t - t_cmd), within the limits.
+
+        Plain-float arithmetic: this runs every physics step, where numpy's per-call overhead
+        on 7-vectors would dominate."""
+        dt_cmd = self.t - self._cmd_t
+        target = [
+            min(max(q + qd * dt_cmd, lo), hi)
+            for q, qd, lo, hi in zip(self._cmd_q_list, self._cmd_qd_list, self._q_lo, self._q_hi)
+        ]
+        p.setJointMotorControlArray(
+            self._robot_id, self._joints, p.POSITION_CONTROL,
+            targetPositions=target, targetVelocities=self._cmd_qd_list,
+            forces=self._force_list, positionGains=self._kp, velocityGains=self._kd,
+            physicsClientId=self.client,
+        )
+
+    def _set_command(self, q, qd, t_effective: float) -> None:
+        self._cmd_q_list = [float(x) for x in q]
+        self._cmd_qd_list = [float(x) for x in qd]
+        self._cmd_t = t_effective
+
+    def _physics_step(self) -> None:
+        c = self.client
+        while self._pending and self._pending[0][0] <= self.t + 1e-12:
+            eff, cmd = self._pending.pop(0)
+            self._set_command(cmd.q, cmd.qd, eff)
+        self._apply_motor_targets()
+        v, w = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        fx, fy, fz = aero_force_point(v, w, self.ball_params)
+        k = self.cfg.drag_scale
+        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
+        p.applyExternalForce(self._ball_id, -1, (k * fx, k * fy, k * fz), pos, p.WORLD_FRAME, physicsClientId=c)
+        p.stepSimulation(physicsClientId=c)
+        self._step_index += 1
+        self.t = self._step_index * self.dt
+        if self._frames and self._frames[0] <= self.t + 1e-12:
+            self._capture_due()
+
+    def _capture_due(self) -> None:
+        """Camera frames due by now, with the ball state extrapolated back to each frame time."""
+        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=self.client)
+        vel, _ = p.getBaseVelocity(self._ball_id, physicsClientId=self.client)
+        pos, vel = np.asarray(pos), np.asarray(vel)
+        while self._frames and self._frames[0] <= self.t + 1e-12:
+            tf = float(self._frames.pop(0))
+            pf = pos - vel * (self.t - tf)
+            self.perception.capture(tf, pf, vel, self._occluded(pf))
+
+    def _occluded(self, ball_pos: np.ndarray) -> bool:
+        """True when a ray from either camera to the ball hits the robot first."""
+        starts = self._cams.tolist()
+        ends = [ball_pos.tolist()] * len(starts)
+        for hit in p.rayTestBatch(starts, ends, physicsClientId=self.client):
+            if hit[0] == self._robot_id:
+                return True
+        return False
+
+    def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        states = p.getJointStates(self._robot_id, self._joints, physicsClientId=self.client)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def _observe(self) -> Observation:
+        q, qd = self._joint_state()
+        truth = self.ground_truth()
+        est: BallEstimate | None = self.perception.estimate(self.t)
+        return Observation(
+            t=self.t, q=q, qd=qd, joint_stamp=self.t, ball=est,
+            proximity=truth.ball_in_pocket, fault=None,
+        )
+
+    def _compute_truth(self) -> GroundTruth:
+        c = self.client
+        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
+        v, _ = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        ls = p.getLinkState(self._robot_id, self._head, computeForwardKinematics=True, physicsClientId=c)
+        head_pos = np.asarray(ls[4])
+        head_rot = np.asarray(p.getMatrixFromQuaternion(ls[5])).reshape(3, 3)
+        ball_pos = np.asarray(pos)
+        local = head_rot.T @ (ball_pos - head_pos)
+        in_pocket = bool(np.all(local >= self._pocket_lo) and np.all(local <= self._pocket_hi))
+        q, qd = self._joint_state()
+        return GroundTruth(
+            t=self.t, ball_pos=ball_pos, ball_vel=np.asarray(v), head_pos=head_pos,
+            head_rot=head_rot, q=q, qd=qd, ball_in_pocket=in_pocket,
+            ball_on_floor=bool(ball_pos[2] <= self.ball_params.radius_m + 0.01),
+        )
+
+    # -- rendering ------------------------------------------------------------------------------------
+    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
+        """(H, W, 3) uint8 frame from a fixed side-on camera (headless, TinyRenderer)."""
+        view = p.computeViewMatrix([1.6, -2.6, 1.8], [1.0, 0.0, 1.0], [0, 0, 1], physicsClientId=self.client)
+        proj = p.computeProjectionMatrixFOV(50, width / height, 0.05, 20, physicsClientId=self.client)
+        img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
+                               physicsClientId=self.client)
+        return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3]
+

@@ -1,0 +1,99 @@
+"""End-to-end runs of ``python -m harness`` in subprocesses: records, resume after a kill,
+serial vs joblib sweeps, ledger independence of job order, sweep aggregation."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from harness.records import read_trials
+
+ROOT = Path(__file__).resolve().parent.parent
+TIMING = ["wall_s", "act_ms_median", "act_ms_max", "solve_ms_median", "solve_ms_max"]
+THROW = ["trial", "seed", "release_x", "release_y", "release_z", "release_vx", "release_vy",
+         "release_vz", "spin_x", "spin_y", "spin_z", "yaw_deg", "throw_side", "reachable"]
+
+
+def harness(*args: str, timeout: float = 300, check: bool = True) -> subprocess.CompletedProcess:
+    env = dict(os.environ, HYDRA_FULL_ERROR="1", PYTHONUNBUFFERED="1")
+    flags = [a for a in args if a.startswith("-")]
+    overrides = [a for a in args if not a.startswith("-")]
+    res = subprocess.run(
+        [sys.executable, "-m", "harness", *flags, "progress=false", *overrides],
+        cwd=ROOT, capture_output=True, text=True, timeout=timeout, env=env,
+    )
+    if check and res.returncode != 0:
+        raise AssertionError(f"harness {args} failed:\n{res.stdout}\n{res.stderr}")
+    return res
+
+
+def test_single_run_writes_records_and_summary(tmp_path):
+    res = harness("trials=4", f"hydra.run.dir={tmp_path}")
+    df = read_trials(tmp_path)
+    assert sorted(df["trial"]) == [0, 1, 2, 3]
+    assert set(df["outcome"]) <= {"caught", "dropped", "missed", "unreachable", "solver_fail", "fault"}
+    summary = pd.read_csv(tmp_path / "summary.csv")
+    assert list(summary.columns) == ["split", "n", "caught", "rate", "ci_low", "ci_high"]
+    assert summary.loc[summary.split == "all", "n"].item() == (df["outcome"] != "unreachable").sum()
+    assert "| all |" in res.stdout  # the table is printed at the end
+    assert json.loads((tmp_path / "job_status.json").read_text())["status"] == "complete"
+
+
+def test_bad_config_fails_before_any_trial(tmp_path):
+    res = harness("trials=-1", f"hydra.run.dir={tmp_path}", check=False)
+    assert res.returncode != 0
+    assert "trials must be in [1, 1000000], got -1" in res.stderr
+    assert not (tmp_path / "trials.parquet").exists()
+
+
+def test_resume_after_kill_recomputes_nothing(tmp_path):
+    args = [sys.executable, "-m", "harness", "progress=false", "trials=60", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = tmp_path / "trials.d"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not journal.exists() or len(list(journal.glob("*.json"))) < 3):
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    first = {p.name: p.read_text() for p in journal.glob("*.json")}
+    assert 3 <= len(first) < 60, "the run must be killed mid-way"
+    res = harness("trials=60", f"hydra.run.dir={tmp_path}")
+    assert f"resuming: {len(first)} finished trials" in res.stderr
+    df = read_trials(tmp_path)
+    assert sorted(df["trial"]) == list(range(60))  # nothing lost, nothing duplicated
+    for name, text in first.items():  # finished trials were not recomputed
+        assert (journal / name).read_text() == text
+
+
+def sweep(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:
+    harness("-m", f"hydra.sweep.dir={tmp_path / name}", "trials=3", "loop.latency_mode=modelled", *overrides)
+    frames = [read_trials(p.parent).assign(job=str(p.parent.relative_to(tmp_path / name)))
+              for p in sorted((tmp_path / name).rglob("trials.parquet"))]
+    return pd.concat(frames, ignore_index=True).sort_values(["job", "trial"]).reset_index(drop=True)
+
+
+def test_serial_and_joblib_sweeps_give_identical_records(tmp_path):
+    serial = sweep(tmp_path, "serial", "thrower=mechanical,slow")
+    parallel = sweep(tmp_path, "joblib", "thrower=mechanical,slow", "hydra/launcher=joblib",
+                     "hydra.launcher.n_jobs=2")
+    reordered = sweep(tmp_path, "reordered", "thrower=slow,mechanical")
+    drop = TIMING
+    pd.testing.assert_frame_equal(serial.drop(columns=drop), parallel.drop(columns=drop))
+    pd.testing.assert_frame_equal(serial.drop(columns=drop), reordered.drop(columns=drop))
+    assert set(serial["thrower"]) == {"mechanical", "slow"}
+    summary = (tmp_path / "serial" / "summary.md").read_text()
+    assert "mechanical" in summary and "slow" in summary
+
+
+def test_ledger_is_identical_across_controllers_in_a_sweep(tmp_path):
+    controllers = sorted(p.stem for p in (ROOT / "conf" / "controller").glob("*.yaml"))
+    df = sweep(tmp_path, "ctl", f"controller={','.join(c for c in controllers if c in ('hold', 'sqp'))}")
+    groups = [g[THROW].reset_index(drop=True) for _, g in df.groupby("controller")]
+    for g in groups[1:]:
+        pd.testing.assert_frame_equal(groups[0], g)

@@ -1,0 +1,144 @@
+"""PyBullet backend: physics sanity (issue: sim world, item 7) and the Backend contract."""
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from harness.ball import LACROSSE
+from harness.protocols import CONTROL_PERIOD_S, Command
+from harness.robot import load_robot
+from harness.throws import ThrowerConfig, make_ledger
+from sim.backend import PyBulletBackend, SimConfig
+
+PERFECT = dict(perception=__import__("harness.perception", fromlist=["PerceptionConfig"]).PerceptionConfig(perfect=True))
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def backend(robot):
+    b = PyBulletBackend(SimConfig(**PERFECT), robot=robot)
+    yield b
+    b.close()
+
+
+def static_catch_pose(robot, throw, tilt_deg=0.0):
+    """IK pose putting the head's mouth on the true ball path, net normal along its velocity."""
+    from harness.ball import integrate
+
+    t_mid = 0.5 * (throw.intercept_t0 + throw.intercept_t1)
+    pos, vel = integrate(throw.release_pos, throw.release_vel, throw.spin, [t_mid], LACROSSE)
+    pos, vel = pos[0], vel[0]
+    y_axis = vel / np.linalg.norm(vel)
+    if tilt_deg:
+        # rotate the desired net normal about a horizontal axis perpendicular to it
+        axis = np.cross(y_axis, [0.0, 0.0, 1.0])
+        axis /= np.linalg.norm(axis)
+        a = np.radians(tilt_deg)
+        y_axis = (y_axis * np.cos(a) + np.cross(axis, y_axis) * np.sin(a)
+                  + axis * (axis @ y_axis) * (1 - np.cos(a)))
+    best = None
+    for seed_q in (robot.home, robot.home * np.array([1, 1, 1, 1, 1, 1, -1])):
+        q, ok = robot.ik(pos, y_axis, q0=seed_q)
+        if ok:
+            best = q
+            break
+    return best
+
+
+def run_static(backend, robot, throw, q, seconds=1.5):
+    obs = backend.reset(throw, q0=q)
+    cmd = Command(q=q, qd=np.zeros(7))
+    held = 0
+    need = int(0.25 / CONTROL_PERIOD_S) + 1
+    while obs.t < seconds:
+        obs = backend.step(cmd)
+        held = held + 1 if backend.ground_truth().ball_in_pocket else 0
+        if held >= need:
+            return True
+    return False
+
+
+def mechanical_throws(n):
+    robot = load_robot()
+    return [t for t in make_ledger(ThrowerConfig(), 7, n, robot.workspace(), LACROSSE) if t.reachable]
+
+
+def test_static_aligned_head_catches(backend, robot):
+    throws = mechanical_throws(40)
+    results = []
+    for th in throws:
+        q = static_catch_pose(robot, th)
+        results.append(q is not None and run_static(backend, robot, th, q))
+    assert np.mean(results) >= 0.95, f"caught {sum(results)}/{len(results)}"
+
+
+def test_static_tilted_head_mostly_misses(backend, robot):
+    throws = mechanical_throws(40)
+    results = []
+    for th in throws:
+        q = static_catch_pose(robot, th, tilt_deg=60.0)
+        results.append(q is not None and run_static(backend, robot, th, q))
+    assert np.mean(results) <= 0.20, f"caught {sum(results)}/{len(results)}"
+
+
+def test_floor_rebound_height(backend, robot):
+    th = mechanical_throws(1)[0]
+    backend.reset(th)
+    ball, c = backend._ball_id, backend.client
+    h0 = 1.0
+    p.resetBasePositionAndOrientation(ball, [2.0, 0.0, h0 + LACROSSE.radius_m], [0, 0, 0, 1], physicsClientId=c)
+    p.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+    zs, went_down = [], False
+    for _ in range(int(1.5 / backend.dt)):
+        backend._physics_step()
+        z = p.getBasePositionAndOrientation(ball, physicsClientId=c)[0][2]
+        v = p.getBaseVelocity(ball, physicsClientId=c)[0][2]
+        went_down |= v < -1.0
+        if went_down and v > 0:
+            zs.append(z)
+    rebound = max(zs) - LACROSSE.radius_m
+    # drag takes a little of the energy both ways; e^2 within 5 %
+    assert rebound == pytest.approx(LACROSSE.restitution**2 * h0, rel=0.05)
+
+
+def test_same_seed_and_commands_bit_identical(robot):
+    th = mechanical_throws(2)[1]
+    runs = []
+    for _ in range(2):
+        b = PyBulletBackend(SimConfig(), robot=robot)
+        obs = b.reset(th)
+        traj = []
+        for k in range(90):
+            q = robot.home + 0.2 * np.sin(0.05 * k) * np.ones(7) * np.array([1, 1, 0, 0, 0, 0, 1])
+            obs = b.step(Command(q=q, qd=np.zeros(7)), compute_time_s=0.003)
+            gt = b.ground_truth()
+            est = obs.ball.position if obs.ball is not None else np.zeros(3)
+            traj.append(np.concatenate([obs.q, obs.qd, gt.ball_pos, gt.ball_vel, est]))
+        b.close()
+        runs.append(np.array(traj))
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_physics_rate_must_divide_control_rate():
+    with pytest.raises(ValueError, match="physics_rate_hz"):
+        SimConfig(physics_rate_hz=1000.0)
+    SimConfig(physics_rate_hz=900.0)
+
+
+def test_compute_time_delays_the_command(robot):
+    """A command computed in 10 ms moves the arm later than one computed in 0 ms."""
+    th = mechanical_throws(1)[0]
+    moved = []
+    for compute in (0.0, 0.010):
+        b = PyBulletBackend(SimConfig(**PERFECT), robot=robot)
+        obs = b.reset(th)
+        target = robot.home.copy()
+        target[0] = 0.05
+        obs = b.step(Command(q=target, qd=np.zeros(7)), compute_time_s=compute)
+        moved.append(obs.q[0])
+        b.close()
+    assert moved[0] > moved[1] > -1e-6
