@@ -13,6 +13,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from harness.config import ConfigError, register, validate
@@ -29,7 +30,15 @@ def main(cfg: DictConfig) -> None:
         raise SystemExit(2) from None
     from harness.run import run_job
 
-    run_job(run, Path(HydraConfig.get().runtime.output_dir))
+    hc = HydraConfig.get()
+    try:
+        run_job(run, Path(hc.runtime.output_dir))
+    except Exception as exc:
+        if hc.mode != RunMode.MULTIRUN:
+            raise
+        # In a sweep a failed job must not stop the others or the aggregation: its trials and
+        # traceback are in its job_status.json; the sweep exits non-zero at the end.
+        print(f"job failed ({hc.runtime.output_dir}): {type(exc).__name__}: {exc}", file=sys.stderr)
 
 
 if __name__ == "__main__":

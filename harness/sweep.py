@@ -99,6 +99,11 @@ class AggregateSweepCallback(Callback):
         if len(res.paired):
             print("\nPaired comparisons (exact McNemar)")
             print(format_markdown(res.paired))
+        failed = [(job, status) for job, status in res.incomplete if status != "complete"]
+        if failed:
+            for job, status in failed:
+                print(f"job {status}: {job}", file=sys.stderr)
+            raise SystemExit(1)
 
 
 def main(argv: list[str] | None = None) -> int:

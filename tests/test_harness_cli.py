@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -97,3 +98,23 @@ def test_ledger_is_identical_across_controllers_in_a_sweep(tmp_path):
     groups = [g[THROW].reset_index(drop=True) for _, g in df.groupby("controller")]
     for g in groups[1:]:
         pd.testing.assert_frame_equal(groups[0], g)
+
+
+def test_sweep_with_a_failed_job_still_aggregates(tmp_path):
+    """A job that fails mid-sweep (here: a policy checkpoint that does not exist) does not stop
+    the other jobs; the sweep summary holds the finished job, lists the failed one, and the
+    sweep exits non-zero."""
+    from controllers.bgs import PolicyArch, save_checkpoint
+    from controllers.bgs.normaliser import normaliser_init
+    from controllers.bgs.policy import num_params
+
+    good = tmp_path / "ckpt" / "random.npz"
+    arch = PolicyArch()
+    save_checkpoint(good, np.zeros(num_params(arch)), normaliser_init(), arch)
+    sweep_dir = tmp_path / "sweep"
+    res = harness("-m", f"hydra.sweep.dir={sweep_dir}", "trials=2", "controller=bgs",
+                  f"controller.checkpoint={tmp_path}/missing.npz,{good}", check=False)
+    assert res.returncode == 1
+    summary = (sweep_dir / "summary.md").read_text()
+    assert "random.npz" in summary  # the finished job's block
+    assert "## Jobs that did not complete" in summary and "missing.npz" in summary
