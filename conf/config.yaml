@@ -33,10 +33,10 @@ hydra:
                        save_trajectories, sweep_name, hydra.launcher, hydra/launcher,
                        hydra.launcher.n_jobs, experiment, +experiment]
   run:
-    dir: outputs/${controller.name}/${thrower.name}/${backend.name}/seed${seed}/${hydra:job.override_dirname}
+    dir: outputs/${hydra:runtime.choices.controller}/${hydra:runtime.choices.thrower}/${hydra:runtime.choices.backend}/seed${seed}/${hydra:job.override_dirname}
   sweep:
     dir: multirun/${sweep_name}
-    subdir: ${controller.name}/${thrower.name}/${backend.name}/seed${seed}/${hydra:job.override_dirname}
+    subdir: ${hydra:runtime.choices.controller}/${hydra:runtime.choices.thrower}/${hydra:runtime.choices.backend}/seed${seed}/${hydra:job.override_dirname}
   callbacks:
     aggregate_sweep:
       _target_: harness.sweep.AggregateSweepCallback

@@ -76,6 +76,7 @@ class RunIdentity:
     thrower: str
     backend: str
     config_hash: str
+    yaw_cmd_deg: float = float("nan")  # the thrower's fixed commanded yaw, nan for a range
 
 
 class _TraceBuilder:
@@ -219,6 +220,7 @@ def run_trial(
         spin_y=throw.spin[1],
         spin_z=throw.spin[2],
         yaw_deg=throw.yaw_deg,
+        yaw_cmd_deg=identity.yaw_cmd_deg,
         speed_mps=float(np.hypot(v[0], v[1])),
         intercept_t0=throw.intercept_t0,
         intercept_t1=throw.intercept_t1,

@@ -63,7 +63,8 @@ class TrialRecord:
     spin_x: float
     spin_y: float
     spin_z: float
-    yaw_deg: float
+    yaw_deg: float  # realised yaw of this throw
+    yaw_cmd_deg: float  # commanded fixed yaw of the thrower (nan for a yaw range)
     speed_mps: float
     intercept_t0: float
     intercept_t1: float

@@ -56,7 +56,7 @@ def run_job(run: RunConfig, run_dir: Path) -> RunRecords:
     todo = [t for t in ledger if t.trial not in records.done()]
     identity = RunIdentity(
         seed=run.seed, controller=run.controller.name, thrower=run.thrower.name,
-        backend=run.backend.name, config_hash=run.config_hash,
+        backend=run.backend.name, config_hash=run.config_hash, yaw_cmd_deg=float(run.thrower.yaw_deg),
     )
     predictor = Predictor(model=run.predictor_model, ball=run.ball)
     backend = controller = None

@@ -123,6 +123,11 @@ def label_job(df: pd.DataFrame, job_path: Path) -> pd.DataFrame:
     df["controller"] = df["controller_name"] + suffix
     yaw = _float(overrides["thrower.yaw_deg"]) + 0.0 if "thrower.yaw_deg" in overrides else math.nan
     df["yaw_source"] = "override" if math.isfinite(yaw) else ""
+    if not math.isfinite(yaw) and "yaw_cmd_deg" in df and len(df):
+        recorded = pd.to_numeric(df["yaw_cmd_deg"], errors="coerce").dropna().unique()
+        if len(recorded) == 1:
+            yaw = float(recorded[0]) + 0.0
+            df["yaw_source"] = "record"
     if not math.isfinite(yaw) and len(df) and (df["thrower"].astype(str) == "yaw").all():
         realised = pd.to_numeric(df["yaw_deg"], errors="coerce").dropna()
         if len(realised):

@@ -24,15 +24,18 @@ def composed(*overrides: str):
 
 
 @pytest.mark.parametrize(
-    "controller,thrower,backend,ball",
-    list(itertools.product(options("controller"), options("thrower"), options("backend"), options("ball"))),
+    "controller,thrower,backend",
+    list(itertools.product(options("controller"), options("thrower"), options("backend"))),
 )
-def test_every_combination_composes_and_validates(controller, thrower, backend, ball):
-    cfg = composed(f"controller={controller}", f"thrower={thrower}", f"backend={backend}", f"ball={ball}")
-    run = validate(cfg)
-    assert run.controller.name == controller
-    assert run.thrower.name == thrower
-    assert run.backend.name == backend
+def test_every_combination_composes_and_validates(controller, thrower, backend):
+    for ball in options("ball"):
+        cfg = composed(f"controller={controller}", f"thrower={thrower}", f"backend={backend}", f"ball={ball}")
+        run = validate(cfg)
+        assert run.controller.name == controller
+        # yaw_<angle> files are the yaw thrower at a fixed angle (same name: paired draws)
+        assert run.thrower.name == thrower.split("_")[0] if thrower.startswith("yaw_") else thrower
+        assert run.backend.name == backend
+        assert run.ball.name == ball
 
 
 def test_defaults():

@@ -18,7 +18,7 @@ def record(trial: int, caught: bool = True, **kw) -> TrialRecord:
         outcome="caught" if caught else "missed", caught=caught, throw_side="left",
         catch_side="left" if caught else "", closest_distance_m=0.01, catch_time_s=0.9,
         reachable=True, release_x=3.9, release_y=0.0, release_z=0.7, release_vx=-4.5,
-        release_vy=0.1, release_vz=4.6, spin_x=0.0, spin_y=30.0, spin_z=0.0, yaw_deg=1.0,
+        release_vy=0.1, release_vz=4.6, spin_x=0.0, spin_y=30.0, spin_z=0.0, yaw_deg=1.0, yaw_cmd_deg=float("nan"),
         speed_mps=4.5, intercept_t0=0.6, intercept_t1=0.9, intercept_x=0.3, intercept_y=0.1,
         intercept_z=1.1, orientation_score=0.99, stability_speed_mps=0.1, position_violations=0,
         velocity_violations=0, acceleration_violations=0, controller_mode="left", n_solves=3,

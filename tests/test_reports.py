@@ -76,7 +76,7 @@ def make_record(controller: str, thrower: str, backend: str, seed: int, trial: i
         closest_distance_m=0.01 if caught else 0.2, catch_time_s=0.9 if caught else math.nan,
         reachable=reachable, release_x=3.9, release_y=0.0, release_z=1.2,
         release_vx=-SPEED[thrower], release_vy=SPEED[thrower] * math.sin(math.radians(yaw)),
-        release_vz=3.0, spin_x=0.0, spin_y=30.0, spin_z=0.0, yaw_deg=yaw,
+        release_vz=3.0, spin_x=0.0, spin_y=30.0, spin_z=0.0, yaw_deg=yaw, yaw_cmd_deg=math.nan,
         speed_mps=SPEED[thrower] + 0.05 * throw.normal(), intercept_t0=0.6, intercept_t1=0.9,
         intercept_x=0.3, intercept_y=0.1, intercept_z=1.1, orientation_score=0.9,
         stability_speed_mps=0.1, position_violations=0, velocity_violations=0,

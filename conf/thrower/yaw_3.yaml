@@ -1,0 +1,5 @@
+# One point of the paper's yaw sweep (Figure 3 middle): the yaw thrower at 3 deg.
+defaults:
+  - yaw
+  - _self_
+yaw_deg: 3
