@@ -24,7 +24,8 @@ Protocol per solver and N
     optimum, tol 1e-10, uncompiled CasADi SX functions) sees the same problems the same way.
     Per-problem wall time is the planner call (guess construction and result checks included).
     success = a usable plan (feasible within 1e-6). objective_gap = median over problems both
-    solved of (f - f_ipopt) / |f_ipopt|.
+    solved of (f - f_ipopt) / |f_ipopt|. ``ipopt_compiled_tol1e-6`` is IPOPT as a speed
+    competitor (compiled C functions like the main solver, tol 1e-6), always run.
 
 Output JSON (default ``benchmarks/results/sqp_solve.json``): per solver and N the solve-time
 statistics of all problems, of the re-plans and of the first plans (multi-start totals), the
@@ -314,6 +315,8 @@ def main(argv: list[str] | None = None) -> int:
                 variants["sqp_daqp_gauss_newton"] = SolverOptions(qpsol="daqp", hessian="gauss-newton")
             variants["fatrop"] = SolverOptions(name="fatrop", max_iter=200, max_wall_s=10.0, tol=1e-8)
             variants["sqp_uncompiled"] = SolverOptions(compile=False)
+        # IPOPT as a speed competitor: compiled like the main solver, the main solver's tolerance
+        variants["ipopt_compiled_tol1e-6"] = SolverOptions(name="ipopt", tol=1e-6, max_iter=3000, max_wall_s=10.0)
         ipopt_planner = build_planner(robot, spec, SolverOptions(name="ipopt", tol=1e-10, max_iter=3000, max_wall_s=10.0, compile=False), PlannerOptions())
         t_s = time.perf_counter()
         ref = replay(ipopt_planner, ps, predictor)

@@ -2,7 +2,7 @@
 #   python -m harness controller=sqp thrower=slow backend=sim trials=200 seed=0
 defaults:
   - base_config
-  - controller: hold
+  - controller: sqp
   - thrower: mechanical
   - backend: sim
   - ball: lacrosse

@@ -139,6 +139,11 @@ def run_episode(
             error = f"{type(exc).__name__}: {exc}"
             break
         measured = time.perf_counter() - start
+        # A controller that runs its planner inside ``act`` only to simulate a background
+        # thread (SQP's async_mode=simulated) reports the foreground part of the call.
+        foreground = getattr(controller, "last_foreground_s", None)
+        if foreground is not None:
+            measured = min(measured, float(foreground))
         act_times.append(measured)
         compute = measured if cfg.latency_mode == "measured" else cfg.modelled_latency_s
         overrun = int(compute // CONTROL_PERIOD_S)

@@ -160,7 +160,13 @@ class Controller(Protocol):
         """Start a new trial from the first observation (robot at rest, ball not yet seen)."""
 
     def act(self, obs: Observation) -> Command:
-        """One 75 Hz step: observation -> joint command. Must not raise for solver trouble."""
+        """One 75 Hz step: observation -> joint command. Must not raise for solver trouble.
+
+        A controller that, in simulation, runs work inside ``act`` that would run on another
+        thread on the robot (an asynchronous planner) sets ``last_foreground_s`` to the
+        synchronous part of the call; the loop charges only that to the clock. The planner
+        itself then publishes its result only at (observation time + its own solve time).
+        """
 
     def stats(self) -> ControllerStats:
         """Statistics of the trial since ``reset``."""

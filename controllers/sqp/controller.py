@@ -1,0 +1,401 @@
+"""``SQPController``: the paper's asynchronous whole-body catching MPC (Sec. 3.2).
+
+A planner re-solves the catching NLP with the latest ball estimate while ``act`` (75 Hz)
+decodes the most recent plan into the commanded (q, qd); after the planned catch time t_f the
+cradle primitive takes over.
+
+Time and latency (the loop charges compute time; see ``harness.loop``)
+    A re-plan requested at observation time ``t_obs`` gets a *latency budget* b
+    (``modelled_solve_s`` in ``latency_mode="modelled"``, ``plan_lookahead_s`` in "measured").
+    It plans from ``t0 = t_obs + b``, starting from the state the *current commanded
+    trajectory* will have at t0. Its result becomes visible at ``t_obs + s`` (s = the solve's
+    measured wall time, or s = b when modelled) and takes effect at t0. A solve with s > b is
+    *late*: discarded and counted (``status_counts["late"]``), because switching to it after t0
+    would jump the command. So every switch happens at the new plan's own start, where old and
+    new plans agree in (q, qd): the command is continuous (C^0 in q, C^0 in qd; the
+    acceleration jumps, as it does at any bang-off switch).
+
+Why re-plan from the commanded state, not the measured one
+    The arm runs a PD loop on (q_cmd, qd_cmd). Re-planning from the measured state would feed
+    the tracking error and sensor noise back into the reference: each re-plan would restart
+    from a point behind the reference, the command would jump by the tracking error at every
+    switch (a torque spike through the PD gains), and planner and PD would fight over the same
+    error. Planning from the commanded state keeps the reference smooth and lets the PD loop
+    (which is designed for it) handle tracking. The measured state is only used at ``reset``
+    (the robot is at rest) -- a persistent large tracking error is a fault for the safety layer,
+    not something to re-plan around.
+
+Async modes (one planner code path, :class:`_Planner`)
+    ``simulated`` (default in sim): the solve runs inside ``act`` but its result is only
+    published at ``t_obs + s`` (never in the tick that requested it), exactly as a background
+    thread would deliver it; with ``latency_mode="modelled"`` the run is bit-reproducible
+    (no decision depends on wall time; the solver's wall-time cap is disabled). Note for the
+    loop: ``act`` then includes the solve's wall time; charge only the foreground part
+    (:attr:`SQPController.last_foreground_s`) if the loop should not double-charge it.
+    ``thread`` (hardware): a daemon thread solves the latest request; CasADi 3.8 releases the
+    GIL inside its C++ calls (measured: another Python thread kept ticking through a 160 ms
+    CasADi call), so ``act`` keeps its rate while the solver runs.
+
+Failures never reach the loop: every planner and decode error is caught and counted
+(``ControllerStats.status_counts``), the last valid plan keeps running, and
+``stats().failed`` is True when no plan was ever adopted.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from controllers.sqp.config import SQPConfig
+from controllers.sqp.cradle import Cradle, CradleLimits, CradleParams
+from controllers.sqp.problem import BallPrediction, CatchProblem, Plan, ProblemSpec, decode, fit_prediction
+from controllers.sqp.solver import CatchPlanner, CatchSolver, PlannerOptions, SolveResult, SolverOptions, SolveStatus
+from harness.ball import Predictor
+from harness.protocols import Command, ControllerStats, Observation
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    t_obs: float  # s, observation time the request was made at
+    t0: float  # s, the plan's start (t_obs + latency budget)
+    q0: np.ndarray
+    qd0: np.ndarray
+    ball_position: np.ndarray  # the estimate theta_o at ``stamp`` (fitted in the planner)
+    ball_velocity: np.ndarray
+    previous: SolveResult | None  # warm start (None: first plan, multi-start)
+    stamp: float  # ball estimate stamp
+    trial: int = 0  # reset counter: outcomes of an earlier trial are dropped
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    request: PlanRequest
+    result: SolveResult
+    latency_s: float  # the latency charged: measured wall time or the modelled budget
+    available_at: float  # t_obs + latency_s
+
+
+class _Planner:
+    """Runs requests; shared by the simulated and the threaded modes."""
+
+    def __init__(self, planner: CatchPlanner, predictor: Predictor, latency_mode: str, modelled_solve_s: float):
+        self.planner = planner
+        # the drag predictor is sampled on its RK4 grid for the polynomial fit; a 50 ms step is
+        # ample for a smooth drag-only flight (fit error ~0.1 mm is the cubic's, not RK4's) and
+        # costs ~4 ms instead of ~20 ms at the predictor's own 1/150 s
+        self.predictor = replace(predictor, max_dt=max(predictor.max_dt, 0.05)) if predictor.model == "drag" else predictor
+        self.latency_mode = latency_mode
+        self.modelled_solve_s = modelled_solve_s
+
+    def run(self, req: PlanRequest) -> PlanOutcome:
+        t = time.perf_counter()
+        try:
+            ball = fit_prediction(self.predictor, req.ball_position, req.ball_velocity, req.stamp, n_samples=12)
+            if req.previous is None:
+                res, _ = self.planner.first_plan(req.q0, req.qd0, req.t0, ball)
+            else:
+                res = self.planner.replan(req.q0, req.qd0, req.t0, ball, req.previous)
+        except Exception as exc:  # noqa: BLE001 - nothing may escape to the loop
+            res = SolveResult(SolveStatus.EXCEPTION, None, math.nan, math.inf, 0, time.perf_counter() - t, "", message=f"{type(exc).__name__}: {exc}"[:300])
+        wall = time.perf_counter() - t
+        latency = self.modelled_solve_s if self.latency_mode == "modelled" else wall
+        return PlanOutcome(req, res, latency, req.t_obs + latency)
+
+
+class _Worker:
+    """Background solver thread: one request at a time, latest-wins."""
+
+    def __init__(self, planner: _Planner):
+        self._planner = planner
+        self._cv = threading.Condition()
+        self._request: PlanRequest | None = None
+        self._outcome: PlanOutcome | None = None
+        self._busy = False
+        self._stop = False
+        self._thread = threading.Thread(target=self._loop, name="sqp-planner", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while True:
+            with self._cv:
+                while self._request is None and not self._stop:
+                    self._cv.wait()
+                if self._stop:
+                    return
+                req, self._request = self._request, None
+                self._busy = True
+            out = self._planner.run(req)
+            with self._cv:
+                self._outcome = out
+                self._busy = False
+
+    def submit(self, req: PlanRequest) -> None:
+        with self._cv:
+            self._request = req
+            self._cv.notify()
+
+    def take(self) -> PlanOutcome | None:
+        with self._cv:
+            out, self._outcome = self._outcome, None
+            return out
+
+    def close(self) -> None:
+        with self._cv:
+            self._stop = True
+            self._request = None
+            self._cv.notify()
+        self._thread.join(timeout=2.0)
+
+
+def build_planner(robot: Any, spec: ProblemSpec, solver_options: SolverOptions, planner_options: PlannerOptions) -> CatchPlanner:
+    """The N-stage planner (with an N = 1 seed planner for N > 1 first plans)."""
+    problem = CatchProblem(robot, spec)
+    solver = CatchSolver(problem, solver_options)
+    seed = None
+    if spec.n_stages > 1 and solver_options.name == "sqp":
+        spec1 = replace(spec, n_stages=1)
+        p1 = CatchProblem(robot, spec1)
+        seed = CatchPlanner(robot, p1, CatchSolver(p1, replace(solver_options, hessian="auto", qpsol="auto")), planner_options)
+    return CatchPlanner(robot, problem, solver, planner_options, seed_planner=seed)
+
+
+class SQPController:
+    """Asynchronous SQP catching controller (implements ``harness.protocols.Controller``).
+
+    The constructor's keyword arguments are :class:`SQPConfig`'s fields (same names, defaults),
+    plus ``robot`` (``harness.robot.RobotModel``) and ``predictor`` (``harness.ball.Predictor``)
+    from the composition root.
+    """
+
+    def __init__(
+        self,
+        robot: Any,
+        predictor: Predictor | None = None,
+        name: str = "sqp",
+        n_stages: int = 1,
+        eps_p_m: float = 0.02,
+        eps_r_deg: float = 10.0,
+        v_c: float = 0.5,
+        w_p: float = 50.0,
+        w_v: float = 1.0,
+        lam: float = 2.0,
+        dt_min_s: float = 0.001,
+        horizon_max_s: float = 1.5,
+        vel_scale: float = 1.0,
+        acc_scale: float = 1.0,
+        q_margin: float = 0.02,
+        solver: str = "sqp",
+        qpsol: str = "auto",
+        hessian: str = "auto",
+        max_iter: int = 40,
+        max_iter_ls: int = 20,
+        tol: float = 1e-6,
+        feas_tol: float = 1e-6,
+        max_wall_s: float = 0.01,
+        compile: bool = True,
+        cache_dir: str = "",
+        mode_offset_m: float = 0.10,
+        async_mode: str = "simulated",
+        latency_mode: str = "modelled",
+        modelled_solve_s: float = 0.005,
+        plan_lookahead_s: float = 0.010,
+        replan_period_s: float = 0.0,
+        replan_stop_s: float = 0.10,
+        min_measurements: int = 5,
+        min_approach_speed: float = 1.0,
+        command_lead_s: float = 0.0,
+        cradle_t_s: float = 0.3,
+        cradle_k_v: float = 20.0,
+        cradle_k_w: float = 20.0,
+        cradle_damping: float = 0.05,
+    ):
+        cfg = SQPConfig(
+            name=name, n_stages=n_stages, eps_p_m=eps_p_m, eps_r_deg=eps_r_deg, v_c=v_c, w_p=w_p, w_v=w_v,
+            lam=lam, dt_min_s=dt_min_s, horizon_max_s=horizon_max_s, vel_scale=vel_scale, acc_scale=acc_scale,
+            q_margin=q_margin, solver=solver, qpsol=qpsol, hessian=hessian, max_iter=max_iter,
+            max_iter_ls=max_iter_ls, tol=tol, feas_tol=feas_tol, max_wall_s=max_wall_s, compile=compile,
+            cache_dir=cache_dir, mode_offset_m=mode_offset_m, async_mode=async_mode, latency_mode=latency_mode,
+            modelled_solve_s=modelled_solve_s, plan_lookahead_s=plan_lookahead_s, replan_period_s=replan_period_s,
+            replan_stop_s=replan_stop_s, min_measurements=min_measurements, min_approach_speed=min_approach_speed,
+            command_lead_s=command_lead_s, cradle_t_s=cradle_t_s, cradle_k_v=cradle_k_v, cradle_k_w=cradle_k_w,
+            cradle_damping=cradle_damping,
+        )  # validates, naming controller.<field>
+        self.config = cfg
+        self.name = name
+        self.robot = robot
+        self.predictor = predictor if predictor is not None else Predictor("ballistic")
+        spec = ProblemSpec(
+            n_stages=n_stages, eps_p_m=eps_p_m, eps_r_rad=math.radians(eps_r_deg), v_c=v_c, w_p=w_p, w_v=w_v,
+            lam=lam, dt_min_s=dt_min_s, horizon_max_s=horizon_max_s, vel_scale=vel_scale, acc_scale=acc_scale,
+            q_margin=q_margin,
+        )
+        sopts = SolverOptions(
+            name=solver, qpsol=qpsol, hessian=hessian, max_iter=max_iter, max_iter_ls=max_iter_ls, tol=tol,
+            feas_tol=feas_tol, max_wall_s=(math.inf if latency_mode == "modelled" else max_wall_s),
+            compile=compile, cache_dir=cache_dir,
+        )
+        self.planner = build_planner(robot, spec, sopts, PlannerOptions(mode_offset_m=mode_offset_m))
+        self._core = _Planner(self.planner, self.predictor, latency_mode, modelled_solve_s)
+        self._budget = modelled_solve_s if latency_mode == "modelled" else plan_lookahead_s
+        self.cradle = Cradle(
+            robot,
+            CradleParams(t_s=cradle_t_s, k_v=cradle_k_v, k_w=cradle_k_w, v_c=v_c, damping=cradle_damping),
+            CradleLimits.from_robot(robot, acc_scale),
+        )
+        self._worker: _Worker | None = _Worker(self._core) if async_mode == "thread" else None
+        self.last_foreground_s = 0.0
+        self._new_trial(np.asarray(robot.home, dtype=float))
+
+    # -- trial state ----------------------------------------------------------------------------
+    def _new_trial(self, q_hold: np.ndarray) -> None:
+        self._stats = ControllerStats()
+        self._hold_q = np.asarray(q_hold, float).copy()
+        self._active: SolveResult | None = None  # plan in force
+        self._pending: SolveResult | None = None  # adopted, starts at its t0 (in the future)
+        self._in_flight: PlanOutcome | None = None  # simulated mode: solved, not yet published
+        self._waiting_thread = False
+        self._last_request_t = -math.inf
+        self._last_stamp = math.nan
+        self._last_cmd = Command(q=self._hold_q.copy(), qd=np.zeros_like(self._hold_q))
+        self._ever_planned = False
+        self._trial = getattr(self, "_trial", -1) + 1
+        self.cradle.reset()
+
+    def reset(self, first: Observation) -> None:
+        """New trial: hold the first (at-rest) measured configuration until the first plan."""
+        if self._worker is not None:  # drop anything a previous trial left in flight
+            self._worker.take()  # (a solve still running is dropped by its trial tag)
+        self._new_trial(np.asarray(first.q, dtype=float))
+
+    # -- the commanded trajectory ------------------------------------------------------------
+    def _latest_plan(self) -> SolveResult | None:
+        return self._pending if self._pending is not None else self._active
+
+    def _commanded_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """State of the commanded trajectory at t (plans only; the cradle is not advanced)."""
+        cur = self._active
+        if self._pending is not None and t >= self._pending.plan.t0:
+            cur = self._pending
+        if cur is None:
+            return self._hold_q.copy(), np.zeros_like(self._hold_q)
+        return decode(cur.plan, t)
+
+    def _command(self, t: float) -> Command:
+        if self._pending is not None and t >= self._pending.plan.t0:
+            self._active, self._pending = self._pending, None
+        if self._active is None:
+            return Command(q=self._hold_q.copy(), qd=np.zeros_like(self._hold_q))
+        plan = self._active.plan
+        if t >= plan.t_f:
+            if not self.cradle.active:
+                q_f, qd_f = decode(plan, plan.t_f)
+                self.cradle.start(plan.t_f, q_f, qd_f)
+            q, qd = self.cradle.advance(t)
+            return Command(q=q, qd=qd)
+        q, qd = decode(plan, t)
+        return Command(q=q, qd=qd)
+
+    # -- planning ----------------------------------------------------------------------------
+    def _ball_ready(self, obs: Observation) -> bool:
+        b = obs.ball
+        if b is None or b.n_measurements < self.config.min_measurements:
+            return False
+        v = np.asarray(b.velocity, float)
+        p = np.asarray(b.position, float)
+        return bool(v[0] < -self.config.min_approach_speed and p[0] > self.planner.ws.x_min_m)
+
+    def _make_request(self, obs: Observation) -> PlanRequest | None:
+        if self.cradle.active or not self._ball_ready(obs):
+            return None
+        b = obs.ball
+        if b.stamp == self._last_stamp:
+            return None  # nothing new to plan with
+        if obs.t - self._last_request_t < self.config.replan_period_s - 1e-12:
+            return None
+        t0 = obs.t + self._budget
+        latest = self._latest_plan()
+        if latest is not None and t0 >= latest.plan.t_f - self.config.replan_stop_s:
+            return None  # too close to the catch: keep the plan
+        q0, qd0 = self._commanded_at(t0)
+        self._last_request_t = obs.t
+        self._last_stamp = b.stamp
+        return PlanRequest(
+            obs.t, t0, q0, qd0, np.array(b.position, dtype=float), np.array(b.velocity, dtype=float), latest, float(b.stamp), self._trial
+        )
+
+    def _adopt(self, out: PlanOutcome) -> None:
+        res = out.result
+        self._stats.solve_times_s.append(float(res.solve_time_s))
+        self._stats.count(res.status.value)
+        if not res.ok:
+            return
+        if out.available_at > out.request.t0 + 1e-12:
+            self._stats.count("late")
+            return
+        base = self._latest_plan()
+        if base is not out.request.previous and out.request.previous is not None:
+            self._stats.count("stale")  # planned from a plan that has since been replaced
+            return
+        if out.request.previous is None and base is not None:
+            self._stats.count("stale")
+            return
+        self._pending = res
+        self._ever_planned = True
+        self._stats.mode = res.mode
+
+    def _publish_due(self, t: float) -> None:
+        if self._in_flight is not None and t >= self._in_flight.available_at:
+            out, self._in_flight = self._in_flight, None
+            self._adopt(out)
+        if self._worker is not None and self._waiting_thread:
+            out = self._worker.take()
+            if out is not None and out.request.trial != self._trial:
+                out = None  # a previous trial's solve
+            if out is not None:
+                if t >= out.available_at:
+                    self._waiting_thread = False
+                    self._adopt(out)
+                else:  # finished in wall time, but not yet in this clock's time: hold it
+                    self._waiting_thread = False
+                    self._in_flight = out
+
+    def act(self, obs: Observation) -> Command:
+        t_start = time.perf_counter()
+        background = 0.0
+        try:
+            t = float(obs.t)
+            self._publish_due(t)
+            idle = self._in_flight is None and not self._waiting_thread
+            if idle:
+                req = self._make_request(obs)
+                if req is not None:
+                    if self._worker is not None:
+                        self._worker.submit(req)
+                        self._waiting_thread = True
+                    else:
+                        t_b = time.perf_counter()
+                        self._in_flight = self._core.run(req)
+                        background = time.perf_counter() - t_b
+            cmd = self._command(t + self.config.command_lead_s)
+            self._last_cmd = cmd
+            if self._active is None:
+                self._stats.count("tick_no_plan")
+        except Exception:  # noqa: BLE001 - a controller bug must not stop the arm mid-throw
+            self._stats.count("controller_error")
+            cmd = self._last_cmd
+        self.last_foreground_s = time.perf_counter() - t_start - background
+        return cmd
+
+    def stats(self) -> ControllerStats:
+        self._stats.failed = not self._ever_planned
+        return self._stats
+
+    def close(self) -> None:
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
