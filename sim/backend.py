@@ -299,25 +299,25 @@ class PyBulletBackend:
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def _observe(self) -> Observation:
-        q, qd = self._joint_state()
         truth = self.ground_truth()
         est: BallEstimate | None = self.perception.estimate(self.t)
         return Observation(
-            t=self.t, q=q, qd=qd, joint_stamp=self.t, ball=est,
+            t=self.t, q=truth.q, qd=truth.qd, joint_stamp=self.t, ball=est,
             proximity=truth.ball_in_pocket, fault=None,
         )
 
     def _compute_truth(self) -> GroundTruth:
+        """Ground truth of this tick. The head pose is harness.robot's FK of PyBullet's joint
+        state (equal to PyBullet's link state to 1e-6, tests/test_robot.py) at a quarter of the
+        cost of getLinkState with forward kinematics."""
         c = self.client
         pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
         v, _ = p.getBaseVelocity(self._ball_id, physicsClientId=c)
-        ls = p.getLinkState(self._robot_id, self._head, computeForwardKinematics=True, physicsClientId=c)
-        head_pos = np.asarray(ls[4])
-        head_rot = np.asarray(p.getMatrixFromQuaternion(ls[5])).reshape(3, 3)
+        q, qd = self._joint_state()
+        head_pos, head_rot = self.robot.fk(q)
         ball_pos = np.asarray(pos)
         local = head_rot.T @ (ball_pos - head_pos)
         in_pocket = bool(np.all(local >= self._pocket_lo) and np.all(local <= self._pocket_hi))
-        q, qd = self._joint_state()
         return GroundTruth(
             t=self.t, ball_pos=ball_pos, ball_vel=np.asarray(v), head_pos=head_pos,
             head_rot=head_rot, q=q, qd=qd, ball_in_pocket=in_pocket,
