@@ -53,21 +53,25 @@ def test_bad_config_fails_before_any_trial(tmp_path):
     assert not (tmp_path / "trials.parquet").exists()
 
 
-def test_resume_after_kill_recomputes_nothing(tmp_path):
-    args = [sys.executable, "-m", "harness", "progress=false", "trials=60", f"hydra.run.dir={tmp_path}"]
+def test_resume_after_kill_mid_sweep_recomputes_nothing(tmp_path):
+    """SIGKILL a sweep in the middle of its first job; re-running the same command finishes
+    it: nothing recomputed (journal files untouched), nothing lost or duplicated."""
+    overrides = ["-m", "controller=hold", "thrower=mechanical,slow", "trials=40", f"hydra.sweep.dir={tmp_path}"]
+    args = [sys.executable, "-m", "harness", "-m", "progress=false", *overrides[1:]]
     proc = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    journal = tmp_path / "trials.d"
+    journal = tmp_path / "hold" / "mechanical" / "sim" / "seed0" / "trials.d"
     deadline = time.time() + 120
     while time.time() < deadline and (not journal.exists() or len(list(journal.glob("*.json"))) < 3):
-        time.sleep(0.01)
+        time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     first = {p.name: p.read_text() for p in journal.glob("*.json")}
-    assert 3 <= len(first) < 60, "the run must be killed mid-way"
-    res = harness("trials=60", f"hydra.run.dir={tmp_path}")
+    assert 3 <= len(first) < 40, "the sweep must be killed mid-way"
+    res = harness(*overrides)
     assert f"resuming: {len(first)} finished trials" in res.stderr
-    df = read_trials(tmp_path)
-    assert sorted(df["trial"]) == list(range(60))  # nothing lost, nothing duplicated
+    for thrower in ("mechanical", "slow"):
+        df = read_trials(tmp_path / "hold" / thrower / "sim" / "seed0")
+        assert sorted(df["trial"]) == list(range(40))  # nothing lost, nothing duplicated
     for name, text in first.items():  # finished trials were not recomputed
         assert (journal / name).read_text() == text
 
