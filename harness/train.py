@@ -30,7 +30,11 @@ Run directory: ``train_log.csv`` (reports/training_log.py format, one row per it
 rng key, normaliser, episodes, wall time, best θ, the log so far), ``policy.npz`` / ``best.npz``
 (controller checkpoints of the current and of the best-evaluated θ) and ``pretrain.npz`` when
 the kinematic pre-training stage (:mod:`controllers.bgs.pretrain`) ran. Re-running the same
-command resumes exactly where the last checkpoint stopped (the log is rewound to it).
+command resumes exactly where the last checkpoint stopped (the log is rewound to it). The
+pre-training stage is not resumable inside itself (minutes); once ``pretrain.npz`` exists it is
+reused. The log's ``episodes`` and ``wall_s`` count the PyBullet phase (rollouts + evaluations);
+the pre-training's model episodes and wall time are in ``pretrain.npz``'s metadata and in
+``state.npz`` (``pretrain_episodes``, ``pretrain_wall_s``).
 
 The input normaliser is fixed for a run (from the pre-training stage or ``init_checkpoint``):
 training rollouts do not update it, which keeps every rollout a pure function of (θ, trial).

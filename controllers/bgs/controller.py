@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -44,6 +43,7 @@ from controllers.bgs import normaliser as nz
 from controllers.bgs.limits import JointLimits
 from controllers.bgs.policy import NumpyPolicy, PolicyArch, apply, num_params, params_from_flat
 from harness.protocols import CONTROL_PERIOD_S, Command, ControllerStats, Observation
+from harness.records import atomic_path
 
 CHECKPOINT_FORMAT = 1
 INFERENCE = ("numpy", "jax")
@@ -78,27 +78,15 @@ def save_checkpoint(
     theta = np.asarray(theta, dtype=np.float32).reshape(-1)
     if theta.shape != (num_params(arch),):
         raise ValueError(f"theta has {theta.size} entries, the architecture needs {num_params(arch)}")
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=folder, prefix=os.path.basename(path) + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                format=np.int64(CHECKPOINT_FORMAT),
-                theta=theta,
-                arch_json=np.array(arch.to_json()),
-                metadata_json=np.array(json.dumps(metadata or {}, sort_keys=True)),
-                **nz.to_arrays(normaliser),
-            )
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(os.fspath(path), suffix=".npz") as tmp:
+        np.savez(
+            tmp,
+            format=np.int64(CHECKPOINT_FORMAT),
+            theta=theta,
+            arch_json=np.array(arch.to_json()),
+            metadata_json=np.array(json.dumps(metadata or {}, sort_keys=True)),
+            **nz.to_arrays(normaliser),
+        )
 
 
 def resolve_checkpoint(path: str | os.PathLike) -> str:

@@ -206,7 +206,8 @@ def flatten(params: Params) -> tuple[jax.Array, Any]:
 @functools.lru_cache(maxsize=16)
 def unraveler(arch: PolicyArch):
     """The ``unravel`` function for ``arch`` (structure only; cached per architecture)."""
-    return ravel_pytree(init_params(jax.random.PRNGKey(0), arch))[1]
+    # a plain integer seed: inside jax.jit a traced PRNG key could not seed the numpy sampler
+    return ravel_pytree(init_params(0, arch))[1]
 
 
 def params_from_flat(theta: np.ndarray | jax.Array, arch: PolicyArch) -> Params:
