@@ -4,7 +4,9 @@
                                    [--trials 10] [--seed 0] [--core 1] [--variants]
 
 Problems
-    Without ``--problems``: a seeded set of plausible throws (release near (3.9, y0, 0.35) m,
+    By default (``--from-trials 5``): the plan requests the SQP controller makes in 5 real
+    PyBullet harness trials (mechanical thrower, perception on): first plans and re-plans,
+    ~50 per trial. With ``--from-trials 0``: a seeded set of plausible throws (release near (3.9, y0, 0.35) m,
     velocity ~(-4.5, vy, 5.3) m/s), each observed at 75 Hz through noisy estimates whose error
     shrinks with the number of measurements, replayed the way the controller plans: a first
     plan (multi-start) at the first usable estimate, then a re-plan at every tick from the state
@@ -95,6 +97,50 @@ class ProblemSet:
             idx = np.flatnonzero(self.trial == tr)
             out.append(idx[np.argsort(self.seq[idx])])
         return out
+
+
+def record_from_trials(robot, n_trials: int, seed: int, thrower: str = "mechanical") -> ProblemSet:
+    """The plan requests the SQP controller made in ``n_trials`` real PyBullet trials of the
+    harness (``conf/`` defaults: perception on, modelled latency), as a ProblemSet."""
+    from hydra import compose, initialize_config_dir
+
+    from harness.config import register, validate
+    from harness.loop import RunIdentity, run_trial
+    from harness.run import build_backend, build_controller
+    from harness.throws import make_ledger
+
+    register()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["controller=sqp", f"thrower={thrower}", "loop.latency_mode=modelled"])
+    run = validate(cfg)
+    predictor = Predictor(run.predictor_model, run.ball)
+    controller = build_controller(run, robot, predictor)
+    backend = build_backend(run, robot)
+    log = controller.record_requests()
+    ident = RunIdentity(seed, "sqp", thrower, run.backend.name, run.config_hash)
+    rows: list[tuple[int, int, object]] = []
+    try:
+        for throw in make_ledger(run.thrower, seed, n_trials, robot.workspace(), run.ball):
+            start = len(log)
+            run_trial(controller, backend, throw, robot, run.loop, ident)
+            rows += [(throw.trial, k, req) for k, req in enumerate(log[start:])]
+    finally:
+        controller.close()
+        backend.close()
+    # a trial's sequence starts at its first plan (a request without a warm start)
+    keep = []
+    for tr in sorted({r[0] for r in rows}):
+        reqs = [r for r in rows if r[0] == tr]
+        first = next((i for i, r in enumerate(reqs) if r[2].previous is None), None)
+        if first is not None:
+            keep += [(tr, k, r[2]) for k, r in enumerate(reqs[first:])]
+    return ProblemSet(
+        trial=np.array([r[0] for r in keep]), seq=np.array([r[1] for r in keep]),
+        t0=np.array([r[2].t0 for r in keep]), q0=np.array([r[2].q0 for r in keep]),
+        qd0=np.array([r[2].qd0 for r in keep]), stamp=np.array([r[2].stamp for r in keep]),
+        ball_p=np.array([r[2].ball_position for r in keep]), ball_v=np.array([r[2].ball_velocity for r in keep]),
+        predictor=run.predictor_model,
+    )
 
 
 def generate(robot, n_trials: int, seed: int) -> ProblemSet:
@@ -275,6 +321,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "sqp_solve.json")
     ap.add_argument("--problems", type=Path, default=None, help="recorded problems (.npz)")
     ap.add_argument("--save-problems", type=Path, default=None)
+    ap.add_argument("--from-trials", type=int, default=5, metavar="N",
+                    help="record the problems from N real PyBullet harness trials (default 5, "
+                         "~250 problems); 0: generate them (--trials, --seed)")
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--core", type=int, default=-1, help="CPU to pin to (-1: the last allowed)")
@@ -290,6 +339,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.problems is not None:
         ps = ProblemSet.load(args.problems)
         source = str(args.problems)
+    elif args.from_trials > 0:
+        ps = record_from_trials(robot, args.from_trials, args.seed)
+        source = f"recorded from {args.from_trials} PyBullet harness trials (mechanical, seed {args.seed})"
     else:
         ps = generate(robot, args.trials, args.seed)
         source = f"generated: {args.trials} throws, seed {args.seed}"

@@ -91,8 +91,11 @@ class _Planner:
         self.predictor = replace(predictor, max_dt=max(predictor.max_dt, 0.05)) if predictor.model == "drag" else predictor
         self.latency_mode = latency_mode
         self.modelled_solve_s = modelled_solve_s
+        self.request_log: list[PlanRequest] | None = None  # set to a list to record requests
 
     def run(self, req: PlanRequest) -> PlanOutcome:
+        if self.request_log is not None:
+            self.request_log.append(req)
         t = time.perf_counter()
         try:
             ball = fit_prediction(self.predictor, req.ball_position, req.ball_velocity, req.stamp, n_samples=12)
@@ -390,6 +393,12 @@ class SQPController:
             cmd = self._last_cmd
         self.last_foreground_s = time.perf_counter() - t_start - background
         return cmd
+
+    def record_requests(self) -> list[PlanRequest]:
+        """Start recording every plan request (first plans and re-plans) into the returned
+        list; ``benchmarks/sqp_solve.py --from-trials`` replays them."""
+        self._core.request_log = []
+        return self._core.request_log
 
     def stats(self) -> ControllerStats:
         self._stats.failed = not self._ever_planned
