@@ -111,18 +111,11 @@ def _groups() -> dict[str, dict[str, tuple[type, str | None]]]:
         "backend": {"base_sim": (SimConfig, "sim.backend.PyBulletBackend")},
         "ball": {"base_ball": (BallParams, None)},
     }
-    try:
-        from controllers.sqp import SQPConfig
+    from controllers.bgs import BGSControllerConfig
+    from controllers.sqp import SQPConfig
 
-        groups["controller"]["base_sqp"] = (SQPConfig, "controllers.sqp.SQPController")
-    except ImportError:
-        pass
-    try:
-        from controllers.bgs import BGSControllerConfig
-
-        groups["controller"]["base_bgs"] = (BGSControllerConfig, "controllers.bgs.BGSController")
-    except ImportError:
-        pass
+    groups["controller"]["base_sqp"] = (SQPConfig, "controllers.sqp.SQPController")
+    groups["controller"]["base_bgs"] = (BGSControllerConfig, "controllers.bgs.BGSController")
     return groups
 
 
@@ -193,13 +186,19 @@ def validate(cfg: DictConfig) -> RunConfig:
         raise ConfigError(f"trials must be in [1, 1000000], got {cfg.trials}")
     if cfg.seed < 0 or cfg.seed >= 2**32:
         raise ConfigError(f"seed must be in [0, 2**32), got {cfg.seed}")
-    if cfg.start_trial < 0:
-        raise ConfigError(f"start_trial must be >= 0, got {cfg.start_trial}")
+    if cfg.start_trial < 0 or cfg.start_trial + cfg.trials > 2**32:
+        raise ConfigError(
+            f"start_trial must be >= 0 with start_trial + trials <= 2**32, got {cfg.start_trial}"
+        )
     if cfg.predictor.model not in ("ballistic", "drag"):
         raise ConfigError(
             f"predictor.model must be one of ['ballistic', 'drag'], got {cfg.predictor.model!r}"
         )
     loop = _domain_of(cfg.loop, "loop")
+    for group in ("controller", "thrower", "backend"):
+        name = str(cfg[group].get("name", ""))
+        if not name or "/" in name or name.strip() != name:
+            raise ConfigError(f"{group}.name must be a non-empty name without '/' or spaces, got {name!r}")
     return RunConfig(
         controller=_domain_of(cfg.controller, "controller"),
         thrower=_domain_of(cfg.thrower, "thrower"),

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.metrics import HOLD_S, trial_metrics
+from harness.metrics import HOLD_S, hold_ticks, trial_metrics
 from harness.protocols import (
     CONTROL_PERIOD_S,
     Backend,
@@ -49,6 +49,11 @@ class LoopConfig:
         self.validate()
 
     def validate(self) -> None:
+        if not all(math.isfinite(v) for v in (self.time_limit_s, self.modelled_latency_s, self.floor_stop_s)):
+            raise ValueError(
+                "loop.time_limit_s, loop.modelled_latency_s and loop.floor_stop_s must be finite, got "
+                f"{self.time_limit_s}, {self.modelled_latency_s}, {self.floor_stop_s}"
+            )
         if not (0.1 <= self.time_limit_s <= 10.0):
             raise ValueError(f"loop.time_limit_s must be in [0.1, 10] s, got {self.time_limit_s}")
         if self.latency_mode not in ("measured", "modelled"):
@@ -63,8 +68,8 @@ class LoopConfig:
             raise ValueError(
                 f"loop.catch_source must be one of ['truth', 'proximity'], got {self.catch_source!r}"
             )
-        if self.floor_stop_s < 0:
-            raise ValueError(f"loop.floor_stop_s must be >= 0, got {self.floor_stop_s}")
+        if not (0.0 <= self.floor_stop_s <= 10.0):
+            raise ValueError(f"loop.floor_stop_s must be in [0, 10] s, got {self.floor_stop_s}")
 
 
 @dataclass(frozen=True)
@@ -128,10 +133,11 @@ def run_episode(
     act_times: list[float] = []
     deadline_misses = 0
     error = ""
-    need_hold = int(math.floor(HOLD_S / CONTROL_PERIOD_S + 1e-9)) + 1
+    need_hold = hold_ticks(CONTROL_PERIOD_S)
     held = 0
     floor_ticks = 0
-    while obs.t < cfg.time_limit_s - 1e-9:
+    # past the time limit only while a ball in the pocket still waits for its hold decision
+    while obs.t < cfg.time_limit_s - 1e-9 or (0 < held and obs.t < cfg.time_limit_s + HOLD_S + 2 * CONTROL_PERIOD_S):
         start = time.perf_counter()
         try:
             cmd = controller.act(obs)
@@ -191,8 +197,10 @@ def run_trial(
         m = trial_metrics(trace, robot.q_min, robot.q_max, robot.qd_max, robot.qdd_max, cfg.catch_source)
         stats = controller.stats()
         outcome = m.outcome
-        if stats_loop["error"]:
-            outcome = Outcome.SOLVER_FAIL
+        if outcome == Outcome.FAULT:
+            pass  # a backend fault outranks everything the controller reports
+        elif stats_loop["error"]:
+            outcome = Outcome.SOLVER_FAIL  # the controller raised: recorded with its error text
         elif stats.failed and not m.caught:
             outcome = Outcome.SOLVER_FAIL
     else:

@@ -7,7 +7,10 @@ Backends never judge success; everything here is computed from what a backend re
   ground truth, ``source="proximity"`` the sensor reading (what hardware has).
 * dropped: the ball entered the pocket but did not stay long enough.
 * catch_side: the side of the arm's base on which the head is at the catch, i.e. the sign of the
-  head's lateral offset from the rail carriage, ``head_y - q_rail`` (+ = robot's left).
+  head's lateral offset from the rail carriage, ``head_y - q_rail`` (+ = robot's left); "" when
+  that offset is under 1 cm (no side).
+* the hold: samples arrive once per control period; a catch needs in-pocket samples whose first
+  and last are more than 0.25 s apart (20 samples at 75 Hz).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ class TrialMetrics:
     catch_side: str  # "left" / "right" / "" (nothing caught)
     closest_distance_m: float
     orientation_score: float  # cos(angle) between net normal and ball velocity at first < 20 cm
-    stability_speed_mps: float  # mean ball speed over 0.25 s after first < 20 cm
+    stability_speed_mps: float  # mean ball speed relative to the head over 0.25 s in the pocket
     position_violations: int  # ticks with a commanded joint position outside its limits
     velocity_violations: int  # ticks with a commanded joint velocity above its limit
     acceleration_violations: int  # ticks with commanded acceleration above its limit
@@ -54,6 +57,15 @@ def longest_run_start(flags: np.ndarray, min_len: int) -> int:
     return -1
 
 
+SIDE_DEAD_BAND_M = 0.01  # |head_y - rail| below this is no side ("")
+
+
+def hold_ticks(dt: float, hold_s: float = HOLD_S) -> int:
+    """Consecutive in-pocket samples (period ``dt``) whose first and last lie more than
+    ``hold_s`` apart: at 75 Hz, 20 samples = 0.253 s."""
+    return int(np.floor(hold_s / dt + 1e-9)) + 2
+
+
 def detect_catch(trace: EpisodeTrace, hold_s: float = HOLD_S, source: str = "truth") -> CatchResult:
     """Caught = in the sensor volume continuously for more than ``hold_s`` seconds."""
     flags = trace.in_pocket if source == "truth" else trace.proximity
@@ -61,7 +73,7 @@ def detect_catch(trace: EpisodeTrace, hold_s: float = HOLD_S, source: str = "tru
     if len(trace.t) < 2:
         return CatchResult(False, bool(flags.any()), float("nan"), -1)
     dt = float(np.median(np.diff(trace.t)))
-    need = int(np.floor(hold_s / dt + 1e-9)) + 1  # strictly more than hold_s
+    need = hold_ticks(dt, hold_s)
     start = longest_run_start(flags, need)
     if start < 0:
         return CatchResult(False, bool(flags.any()), float("nan"), -1)
@@ -106,6 +118,21 @@ def limit_violations(
     return int(pos.sum()), int(vel.sum()), int(acc_bad.sum())
 
 
+def net_speed(trace: EpisodeTrace, source: str = "truth", hold_s: float = HOLD_S) -> float:
+    """Mean speed of the ball relative to the head (m/s) over ``hold_s`` from the first tick
+    it is in the pocket; nan if it never is. Low = the ball settled in the net."""
+    flags = np.asarray(trace.in_pocket if source == "truth" else trace.proximity, dtype=bool)
+    idx = np.flatnonzero(flags)
+    if idx.size == 0 or len(trace.t) < 2:
+        return float("nan")
+    dt = float(np.median(np.diff(trace.t)))
+    i0 = int(idx[0])
+    window = slice(i0, min(len(trace.t), i0 + max(1, int(round(hold_s / dt)))))
+    head_vel = np.gradient(trace.head_pos, trace.t, axis=0)
+    rel = trace.ball_vel[window] - head_vel[window]
+    return float(np.nanmean(np.linalg.norm(rel, axis=1)))
+
+
 def trial_metrics(
     trace: EpisodeTrace,
     q_min: np.ndarray,
@@ -116,26 +143,22 @@ def trial_metrics(
 ) -> TrialMetrics:
     """All per-trial metrics of one episode."""
     catch = detect_catch(trace, source=source)
-    if catch.caught:
+    if trace.fault.any() and not catch.caught:
+        outcome = Outcome.FAULT
+    elif catch.caught:
         outcome = Outcome.CAUGHT
     elif catch.entered:
         outcome = Outcome.DROPPED
     else:
         outcome = Outcome.MISSED
-    if trace.fault.any() and not catch.caught:
-        outcome = Outcome.FAULT
     side = ""
     if catch.caught:
         lateral = trace.head_pos[catch.catch_index, 1] - trace.q[catch.catch_index, 0]
-        side = "left" if lateral > 0 else "right"
+        if abs(lateral) >= SIDE_DEAD_BAND_M:
+            side = "left" if lateral > 0 else "right"
     d = head_ball_distance(trace)
     closest = float(np.nanmin(d)) if np.isfinite(d).any() else float("nan")
     i_close = first_close_index(trace)
-    stability = float("nan")
-    if i_close >= 0:
-        dt = float(np.median(np.diff(trace.t))) if len(trace.t) > 1 else 1.0
-        window = slice(i_close, i_close + max(1, int(round(HOLD_S / dt))))
-        stability = float(np.mean(np.linalg.norm(trace.ball_vel[window], axis=1)))
     pos_v, vel_v, acc_v = limit_violations(trace, q_min, q_max, qd_max, qdd_max)
     return TrialMetrics(
         outcome=outcome,
@@ -144,7 +167,7 @@ def trial_metrics(
         catch_side=side,
         closest_distance_m=closest,
         orientation_score=orientation_alignment(trace, i_close),
-        stability_speed_mps=stability,
+        stability_speed_mps=net_speed(trace, source),
         position_violations=pos_v,
         velocity_violations=vel_v,
         acceleration_violations=acc_v,

@@ -34,6 +34,7 @@ SCHEMA_VERSION = 1
 JOURNAL_DIR = "trials.d"
 TRIALS_FILE = "trials.parquet"
 TRAJECTORY_DIR = "trajectories"
+JOB_STATUS = "job_status.json"  # {"status": running|complete|failed|interrupted, ...}
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,8 @@ def atomic_path(path: Path, suffix: str = ".tmp"):
     os.close(fd)
     try:
         yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
@@ -126,8 +129,6 @@ def _atomic_write_bytes(path: Path, data: bytes) -> None:
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as f:
             f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
 
 
 def _json_default(x):
@@ -167,6 +168,9 @@ class RunRecords:
                     "use a new output directory (hydra.run.dir=...) to run this one"
                 )
             self._rows[int(row["trial"])] = row
+        if self._rows:
+            # a kill between a journal write and the table rebuild left the table behind
+            self.write_table()
 
     def done(self) -> set[int]:
         return set(self._rows)

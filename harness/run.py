@@ -19,12 +19,11 @@ from tqdm import tqdm
 from harness.ball import Predictor
 from harness.config import RunConfig
 from harness.loop import RunIdentity, run_trial
-from harness.records import RunRecords, atomic_write_text
+from harness.records import JOB_STATUS, RunRecords, atomic_write_text
 from harness.robot import load_robot
 from harness.stats import format_markdown, summary_table
 from harness.throws import make_ledger
 
-JOB_STATUS = "job_status.json"
 
 
 def build_controller(run: RunConfig, robot, predictor):

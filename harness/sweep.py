@@ -16,8 +16,7 @@ from pathlib import Path
 import pandas as pd
 from hydra.experimental.callback import Callback
 
-from harness.records import TRIALS_FILE, atomic_write_text, read_trials
-from harness.run import JOB_STATUS
+from harness.records import JOB_STATUS, TRIALS_FILE, atomic_write_text, read_trials
 from harness.stats import format_markdown, mcnemar_table, sweep_table
 
 

@@ -461,7 +461,7 @@ def initial_policy(tc: TrainConfig, run, robot, run_dir: Path, log) -> tuple[np.
 
 
 def _log_text_header() -> str:
-    from reports.training_log import OPTIONAL_COLUMNS, REQUIRED_COLUMNS
+    from harness.training_log import OPTIONAL_COLUMNS, REQUIRED_COLUMNS
 
     return ",".join((*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS, *LOG_EXTRA)) + "\n"
 
@@ -469,7 +469,7 @@ def _log_text_header() -> str:
 def _log_row_text(row: dict) -> str:
     import csv
 
-    from reports.training_log import OPTIONAL_COLUMNS, REQUIRED_COLUMNS
+    from harness.training_log import OPTIONAL_COLUMNS, REQUIRED_COLUMNS
 
     cols = (*REQUIRED_COLUMNS, *OPTIONAL_COLUMNS, *LOG_EXTRA)
 

@@ -1,7 +1,7 @@
 """Evaluation reports from records only: ``python -m reports DIR [DIR ...] [--out OUT]``.
 
 Reads trial records (``harness.records``), sweep job directories (``harness.sweep.collect``) and
-BGS training logs (:mod:`reports.training_log`); never re-runs anything. Depends on ``harness``
+BGS training logs (:mod:`harness.training_log`); never re-runs anything. Depends on ``harness``
 only (records, stats, sweep, protocols, robot), never on controllers/sim/hardware.
 
 Modules

@@ -34,7 +34,7 @@ from matplotlib.ticker import PercentFormatter  # noqa: E402
 from harness.stats import clopper_pearson  # noqa: E402
 from reports.load import reachable_mask  # noqa: E402
 from reports.tables import BUDGET_MS  # noqa: E402
-from reports.training_log import TrainingLog  # noqa: E402
+from harness.training_log import TrainingLog  # noqa: E402
 
 SPEED_THROWERS = (("slow", "slow"), ("mechanical", "mechanical\n(training)"), ("fast", "fast"))
 SIDE_THROWERS = ("mechanical", "hand_lob")

@@ -7,7 +7,7 @@ Nothing is re-run. A directory given on the command line may be
   each with ``trials.parquet`` and ``job_status.json``), read job by job with
   :func:`harness.sweep.collect` so that one job with refused records does not hide the others,
 * a directory holding training logs (``train_log.csv`` / ``train_log.jsonl``,
-  :mod:`reports.training_log`),
+  :mod:`harness.training_log`),
 
 or any mix; several directories are merged.
 
@@ -48,9 +48,9 @@ import numpy as np
 import pandas as pd
 
 from harness.records import TRIALS_FILE
-from harness.run import JOB_STATUS
+from harness.records import JOB_STATUS
 from harness.sweep import collect, find_jobs
-from reports.training_log import (
+from harness.training_log import (
     TrainingLog,
     TrainingLogError,
     find_training_logs,

@@ -21,13 +21,14 @@ Restitution in Bullet multiplies the two bodies' coefficients, so the ball's own
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import pybullet as p
 
-from harness.ball import BallParams, aero_force_point
+from harness.ball import GRAVITY, BallParams, aero_force_point
 from harness.perception import Perception, PerceptionConfig
 from harness.protocols import (
     CONTROL_PERIOD_S,
@@ -69,6 +70,8 @@ class SimConfig:
         self.validate()
 
     def validate(self) -> None:
+        if not math.isfinite(self.physics_rate_hz):
+            raise ValueError(f"backend.physics_rate_hz must be a finite whole multiple of 75 Hz, got {self.physics_rate_hz}")
         ratio = self.physics_rate_hz / CONTROL_RATE_HZ
         if self.physics_rate_hz <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ValueError(
@@ -120,8 +123,6 @@ class PyBulletBackend:
         self._q_hi = [float(x) for x in self.robot.q_max]
         self._kp = [cfg.position_gain] * 7
         self._kd = [cfg.velocity_gain] * 7
-        self._pocket_lo = np.asarray(self.robot.pocket_volume[0], dtype=float)
-        self._pocket_hi = np.asarray(self.robot.pocket_volume[1], dtype=float)
         self._throw: ThrowSpec | None = None
         self._ball_id = -1
         self._robot_id = -1
@@ -130,7 +131,7 @@ class PyBulletBackend:
     def _build_world(self, pocket_restitution: float) -> None:
         c = self.client
         p.resetSimulation(physicsClientId=c)
-        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        p.setGravity(*GRAVITY, physicsClientId=c)
         p.setPhysicsEngineParameter(
             fixedTimeStep=self.dt,
             numSubSteps=0,
@@ -203,6 +204,7 @@ class PyBulletBackend:
         self.t = 0.0
         self._set_command(q0, np.zeros(7), 0.0)
         self._pending: list[tuple[float, Command]] = []
+        self._active_command: Command | None = None
         self.perception.reset(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_PERCEPTION))
         self._cams = self.perception.camera_positions()
         self._apply_motor_targets()
@@ -212,14 +214,20 @@ class PyBulletBackend:
         return self._observe()
 
     def step(self, command: Command, compute_time_s: float = 0.0) -> Observation:
-        switch = int(round(min(max(compute_time_s, 0.0), CONTROL_PERIOD_S) / self.dt))
+        """One control period. ``command`` takes effect ``compute_time_s`` (rounded *up* to the
+        physics step) after the period starts, plus ``pd_delay_s``; passing the command that is
+        already active (the same object) keeps it running unchanged."""
+        switch = int(math.ceil(min(max(compute_time_s, 0.0), CONTROL_PERIOD_S) / self.dt - 1e-9))
+        if command is self._active_command:
+            switch = self.substeps + 1  # nothing new to queue
         self._frames = list(self.perception.frame_times(self.t, self.t + CONTROL_PERIOD_S + 1e-12))
         for i in range(self.substeps):
             if i == switch:
                 self._pending.append((self.t + self.cfg.pd_delay_s, command))
             self._physics_step()
-        if switch >= self.substeps:
+        if switch == self.substeps:
             self._pending.append((self.t + self.cfg.pd_delay_s, command))
+        self._active_command = command
         self._truth = None
         if self.cfg.gui:
             time.sleep(CONTROL_PERIOD_S)
@@ -316,20 +324,9 @@ class PyBulletBackend:
         q, qd = self._joint_state()
         head_pos, head_rot = self.robot.fk(q)
         ball_pos = np.asarray(pos)
-        local = head_rot.T @ (ball_pos - head_pos)
-        in_pocket = bool(np.all(local >= self._pocket_lo) and np.all(local <= self._pocket_hi))
+        in_pocket = bool(self.robot.in_pocket(ball_pos, head_pos, head_rot))
         return GroundTruth(
             t=self.t, ball_pos=ball_pos, ball_vel=np.asarray(v), head_pos=head_pos,
             head_rot=head_rot, q=q, qd=qd, ball_in_pocket=in_pocket,
             ball_on_floor=bool(ball_pos[2] <= self.ball_params.radius_m + 0.01),
         )
-
-    # -- rendering ------------------------------------------------------------------------------------
-    def render(self, width: int = 320, height: int = 240) -> np.ndarray:
-        """(H, W, 3) uint8 frame from a fixed side-on camera (headless, TinyRenderer)."""
-        view = p.computeViewMatrix([1.6, -2.6, 1.8], [1.0, 0.0, 1.0], [0, 0, 1], physicsClientId=self.client)
-        proj = p.computeProjectionMatrixFOV(50, width / height, 0.05, 20, physicsClientId=self.client)
-        img = p.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER,
-                               physicsClientId=self.client)
-        return np.reshape(np.asarray(img[2], dtype=np.uint8), (height, width, 4))[:, :, :3]
-

@@ -165,9 +165,9 @@ def test_stability_zero_if_never_close():
 
 def test_catch_needs_more_than_0p25s_continuously():
     prox = np.zeros(80, bool)
-    prox[30:49] = True  # 19 ticks = 0.253 s
+    prox[30:50] = True  # 20 samples: first and last 0.253 s apart
     assert catch_reward(make_trace(T=80, proximity=prox), CFG) == 1.0
-    prox[48] = False  # 18 ticks = 0.240 s
+    prox[49] = False  # 19 samples: 0.240 s apart
     assert catch_reward(make_trace(T=80, proximity=prox), CFG) == 0.0
     prox[:] = False
     prox[10:20] = prox[21:31] = True  # two short runs

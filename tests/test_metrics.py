@@ -32,12 +32,12 @@ def test_longest_run_start():
 
 
 def test_catch_requires_more_than_hold_time():
-    need = int(np.floor(0.25 / CONTROL_PERIOD_S)) + 1  # 19 ticks = 0.253 s
+    need = 20  # first and last in-pocket samples 19 periods = 0.253 s apart (> 0.25 s)
     flags = np.zeros(60, bool)
     flags[10 : 10 + need] = True
     res = detect_catch(make_trace(in_pocket=flags))
     assert res.caught and res.catch_index == 10
-    flags[10 + need - 1] = False  # one tick short: exactly 0.24 s
+    flags[10 + need - 1] = False  # one sample short: first and last 0.24 s apart
     res = detect_catch(make_trace(in_pocket=flags))
     assert not res.caught and res.entered
 
@@ -65,7 +65,23 @@ def test_closest_distance_and_orientation():
     assert m.closest_distance_m == pytest.approx(0.0, abs=1e-12)
     # head y = world y, ball moving along -x: perpendicular, cos = 0
     assert m.orientation_score == pytest.approx(0.0, abs=1e-12)
-    assert m.stability_speed_mps == pytest.approx(4.0)
+    assert np.isnan(m.stability_speed_mps)  # never in the pocket
+
+
+def test_net_speed_is_relative_to_the_head():
+    flags = np.zeros(60, bool)
+    flags[30:] = True
+    tr = make_trace(in_pocket=flags)
+    tr.ball_vel[:] = 0.0
+    tr.head_pos[:, 0] = 0.3 + 0.5 * tr.t  # head moving at 0.5 m/s, ball at rest in the world
+    assert trial_metrics(tr, **LIM).stability_speed_mps == pytest.approx(0.5)
+
+
+def test_tiny_lateral_offset_has_no_side():
+    flags = np.zeros(60, bool)
+    flags[20:] = True
+    m = trial_metrics(make_trace(in_pocket=flags, head_y=1e-12), **LIM)
+    assert m.caught and m.catch_side == ""
 
 
 def test_limit_violations_counted_on_commands():

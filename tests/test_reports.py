@@ -157,7 +157,7 @@ def make_sweep(root: Path, n: int = 12, traces: int = 3, ticks: int = 20,
 
 
 def make_training_logs(root: Path) -> Path:
-    from reports.training_log import TrainLogWriter
+    from harness.training_log import TrainLogWriter
 
     sim = TrainLogWriter(root / "bgs_sim" / "train_log.csv")
     rng = np.random.default_rng(0)
@@ -429,7 +429,7 @@ def test_yaw_condition_from_override_or_median(tmp_path):
 
 
 def test_training_log_reader_and_errors(tmp_path):
-    from reports.training_log import TrainingLogError, read_training_log
+    from harness.training_log import TrainingLogError, read_training_log
 
     ok = tmp_path / "train_log.csv"
     ok.write_text("iteration,episodes,wall_s,mean_reward,eval_catch_rate\n0,100,1.0,-1.5,\n1,200,2.0,-1.0,0.4\n")

@@ -78,10 +78,14 @@ def test_static_aligned_head_catches(backend, robot):
 
 def test_static_tilted_head_mostly_misses(backend, robot):
     throws = mechanical_throws(40)
-    results = []
+    results, solved = [], 0
     for th in throws:
         q = static_catch_pose(robot, th, tilt_deg=60.0)
-        results.append(q is not None and run_static(backend, robot, th, q))
+        if q is None:
+            continue  # no pose: not evidence either way
+        solved += 1
+        results.append(run_static(backend, robot, th, q))
+    assert solved >= 0.9 * len(throws), "IK must place the tilted head for most throws"
     assert np.mean(results) <= 0.20, f"caught {sum(results)}/{len(results)}"
 
 

@@ -101,7 +101,7 @@ def test_common_random_numbers_share_throws():
 
 
 def test_tiny_run_checkpoint_and_log(tmp_path):
-    from reports.training_log import read_training_log
+    from harness.training_log import read_training_log
 
     cfg = composed(*TINY, "train.iterations=2", "train.n_workers=1", "train.eval_every=2",
                    "train.eval_trials=2")

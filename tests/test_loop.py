@@ -1,0 +1,155 @@
+"""The trial loop against a scripted backend and controller: latency charging, deadline misses,
+the foreground-time path, errors and faults as outcomes, and the time-limit extension for a
+ball still waiting for its hold decision."""
+
+import time
+
+import numpy as np
+import pytest
+
+from harness.loop import LoopConfig, RunIdentity, run_episode, run_trial
+from harness.protocols import CONTROL_PERIOD_S, Command, ControllerStats, GroundTruth, Observation, Outcome, ThrowSpec
+from harness.robot import load_robot
+
+ROBOT = load_robot()
+IDENT = RunIdentity(seed=0, controller="fake", thrower="mechanical", backend="fake", config_hash="h")
+THROW = ThrowSpec(0, "mechanical", 0, (3.9, 0.0, 0.7), (-4.5, 0.0, 4.6), (0.0, 0.0, 0.0), 0.0,
+                  True, 0.7, 0.9, (0.3, 0.0, 1.2), "left")
+
+
+class ScriptedBackend:
+    """Ball enters the pocket at ``pocket_from`` s (forever); optional fault at ``fault_at``."""
+
+    name = "fake"
+    physics_rate_hz = 600.0
+
+    def __init__(self, pocket_from=np.inf, fault_at=np.inf):
+        self.pocket_from, self.fault_at = pocket_from, fault_at
+        self.calls: list[tuple[Command, float]] = []
+
+    def home(self):
+        return ROBOT.home.copy()
+
+    def _obs(self):
+        fault = "E42" if self.t >= self.fault_at - 1e-9 else None
+        return Observation(self.t, ROBOT.home.copy(), np.zeros(7), self.t, None,
+                           self.t >= self.pocket_from - 1e-9, fault)
+
+    def reset(self, throw):
+        self.k = 0
+        self.t = 0.0
+        return self._obs()
+
+    def step(self, command, compute_time_s=0.0):
+        self.calls.append((command, compute_time_s))
+        self.k += 1
+        self.t = self.k * CONTROL_PERIOD_S
+        return self._obs()
+
+    def ground_truth(self):
+        p, r = ROBOT.fk(ROBOT.home)
+        return GroundTruth(self.t, p.copy(), np.array([-4.0, 0, 0]), p, r, ROBOT.home, np.zeros(7),
+                           self.t >= self.pocket_from - 1e-9, False)
+
+    def close(self):
+        pass
+
+
+class ScriptedController:
+    name = "fake"
+
+    def __init__(self, sleep_s=0.0, foreground_s=None, raise_at=None, failed=False):
+        self.sleep_s, self.raise_at, self.failed = sleep_s, raise_at, failed
+        if foreground_s is not None:
+            self.last_foreground_s = foreground_s
+        self.n = 0
+
+    def reset(self, first):
+        self.n = 0
+
+    def act(self, obs):
+        self.n += 1
+        if self.raise_at is not None and self.n >= self.raise_at:
+            raise RuntimeError("boom")
+        if self.sleep_s:
+            time.sleep(self.sleep_s)
+        return Command(q=obs.q, qd=np.zeros(7))
+
+    def stats(self):
+        return ControllerStats(failed=self.failed)
+
+    def close(self):
+        pass
+
+
+def test_modelled_latency_is_charged_exactly():
+    be = ScriptedBackend()
+    run_episode(ScriptedController(sleep_s=0.002), be, THROW, ROBOT.fk,
+                LoopConfig(time_limit_s=0.2, latency_mode="modelled", modelled_latency_s=0.004))
+    assert {c for _, c in be.calls} == {0.004}
+
+
+def test_measured_latency_charges_wall_time():
+    be = ScriptedBackend()
+    _, st = run_episode(ScriptedController(sleep_s=0.003), be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.2))
+    assert all(c >= 0.003 for _, c in be.calls)
+    assert st["deadline_misses"] == 0
+
+
+def test_foreground_time_is_what_is_charged():
+    """A simulated-async planner's solve runs inside act; only the foreground part counts."""
+    be = ScriptedBackend()
+    run_episode(ScriptedController(sleep_s=0.004, foreground_s=0.0005), be, THROW, ROBOT.fk,
+                LoopConfig(time_limit_s=0.2))
+    assert all(c == pytest.approx(0.0005) for _, c in be.calls)
+
+
+def test_deadline_miss_holds_previous_command_for_the_overrun():
+    be = ScriptedBackend()
+    ctl = ScriptedController(sleep_s=2.4 * CONTROL_PERIOD_S)
+    trace, st = run_episode(ctl, be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.2))
+    # every call overruns by >= two whole periods: the previous command is held for each whole
+    # period of the overrun, then the late command starts within the next period
+    assert st["deadline_misses"] == ctl.n
+    overruns = [int(a // CONTROL_PERIOD_S) for a in st["act_times"]]
+    assert min(overruns) >= 2
+    assert len(be.calls) == sum(o + 1 for o in overruns)
+    k = 0
+    for o in overruns:
+        assert all(c == CONTROL_PERIOD_S for _, c in be.calls[k:k + o])
+        assert 0.0 <= be.calls[k + o][1] < CONTROL_PERIOD_S
+        k += o + 1
+    assert len(trace.t) == len(be.calls) + 1
+
+
+def test_controller_exception_is_a_recorded_solver_fail():
+    rec, _ = run_trial(ScriptedController(raise_at=5), ScriptedBackend(), THROW, ROBOT,
+                       LoopConfig(time_limit_s=0.3), IDENT)
+    assert rec.outcome == Outcome.SOLVER_FAIL.value and "boom" in rec.error
+
+
+def test_backend_fault_outranks_controller_failure():
+    rec, _ = run_trial(ScriptedController(failed=True), ScriptedBackend(fault_at=0.1), THROW, ROBOT,
+                       LoopConfig(time_limit_s=0.3), IDENT)
+    assert rec.outcome == Outcome.FAULT.value
+
+
+def test_late_catch_is_decided_past_the_time_limit():
+    """A ball entering the pocket 50 ms before the time limit still gets its 0.25 s hold."""
+    rec, trace = run_trial(ScriptedController(), ScriptedBackend(pocket_from=0.55), THROW, ROBOT,
+                           LoopConfig(time_limit_s=0.6), IDENT)
+    assert rec.outcome == Outcome.CAUGHT.value
+    assert trace.t[-1] > 0.6 + 0.2
+
+
+def test_no_extension_without_a_ball_in_the_pocket():
+    _, trace = run_trial(ScriptedController(), ScriptedBackend(), THROW, ROBOT, LoopConfig(time_limit_s=0.6), IDENT)
+    assert trace.t[-1] == pytest.approx(0.6, abs=CONTROL_PERIOD_S)
+
+
+def test_unreachable_throw_is_recorded_not_run():
+    from dataclasses import replace
+
+    be = ScriptedBackend()
+    rec, trace = run_trial(ScriptedController(), be, replace(THROW, reachable=False), ROBOT, LoopConfig(), IDENT)
+    assert rec.outcome == Outcome.UNREACHABLE.value and trace is None and be.calls == []
