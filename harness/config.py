@@ -171,11 +171,28 @@ def _domain_of(node: DictConfig, group: str) -> Any:
         raise ConfigError(msg) from exc
 
 
+def file_fingerprint(path: str) -> str:
+    """sha256 (16 hex) of a file named by a config value (as given, or from the repository
+    root), or "missing"."""
+    from pathlib import Path
+
+    candidates = [Path(path), Path(__file__).resolve().parent.parent / path]
+    for c in candidates:
+        if c.is_file():
+            return hashlib.sha256(c.read_bytes()).hexdigest()[:16]
+    return "missing"
+
+
 def config_hash(cfg: DictConfig) -> str:
-    """Hash of everything that changes a trial's result (not trials/progress/start_trial)."""
+    """Hash of everything that changes a trial's result (not trials/progress/start_trial),
+    including the *contents* of a controller's checkpoint file: a retrained policy at the same
+    path is a different configuration."""
     container = OmegaConf.to_container(cfg, resolve=True)
     for key in ("trials", "progress", "start_trial", "save_trajectories", "sweep_name", "hydra"):
         container.pop(key, None)
+    ckpt = container.get("controller", {}).get("checkpoint")
+    if isinstance(ckpt, str) and ckpt:
+        container["controller"]["checkpoint_sha256"] = file_fingerprint(ckpt)
     blob = json.dumps(container, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

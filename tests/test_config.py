@@ -98,3 +98,15 @@ def test_config_hash_ignores_trial_count_only():
     b = validate(composed("trials=30")).config_hash
     c = validate(composed("seed=1")).config_hash
     assert a == b and a != c
+
+
+def test_config_hash_follows_checkpoint_contents(tmp_path):
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    a.write_bytes(b"policy one")
+    b.write_bytes(b"policy one")
+    ha = validate(composed("controller=bgs", f"controller.checkpoint={a}")).config_hash
+    hb = validate(composed("controller=bgs", f"controller.checkpoint={b}")).config_hash
+    b.write_bytes(b"policy two")
+    hb2 = validate(composed("controller=bgs", f"controller.checkpoint={b}")).config_hash
+    assert ha != hb  # the path is part of the config
+    assert hb != hb2  # and so are the file's contents

@@ -146,3 +146,27 @@ def test_compute_time_delays_the_command(robot):
         moved.append(obs.q[0])
         b.close()
     assert moved[0] > moved[1] > -1e-6
+
+
+def test_simulated_flight_matches_the_ball_model(backend, robot):
+    """PyBullet's ball (gravity by Bullet, drag + Magnus applied every step) against
+    harness.ball.integrate: within 1 cm after 0.6 s of flight (Bullet's first-order step)."""
+    from harness.ball import integrate
+
+    th = mechanical_throws(1)[0]
+    obs = backend.reset(th)
+    while obs.t < 0.6 - 1e-9:
+        obs = backend.step(Command(q=robot.home, qd=np.zeros(7)))
+    p_model, _ = integrate(th.release_pos, th.release_vel, th.spin, [obs.t], LACROSSE)
+    err = np.linalg.norm(backend.ground_truth().ball_pos - p_model[0])
+    assert err < 0.01, f"{err * 1e3:.1f} mm"
+
+
+def test_scalar_aero_force_equals_array_version():
+    from harness.ball import TENNIS, aero_force, aero_force_point
+
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        v, w = rng.normal(0, 5, 3), rng.normal(0, 60, 3)
+        for ball in (LACROSSE, TENNIS):
+            np.testing.assert_allclose(aero_force_point(v, w, ball), aero_force(v, w, ball), rtol=1e-12, atol=1e-15)
