@@ -244,8 +244,13 @@ def summarize(run: dict, ref: dict | None) -> dict:
     ms = run["time_s"] * 1e3
     first = run["first"]
     cpu = run["cpu_s"] * 1e3
+    all_ms = _stats(ms)
     out = {
-        "all": _stats(ms),
+        # the headline keys (all problems: first plans + re-plans, wall time)
+        "median_ms": all_ms["median_ms"],
+        "p95_ms": all_ms["p95_ms"],
+        "max_ms": all_ms["max_ms"],
+        "all": all_ms,
         "all_cpu": _stats(cpu),
         "replan_cpu": _stats(cpu[~first]),
         "first_plan_multistart_cpu": _stats(cpu[first]),
@@ -259,11 +264,11 @@ def summarize(run: dict, ref: dict | None) -> dict:
     if ref is not None:
         both = run["ok"] & ref["ok"]
         gap = (run["f"][both] - ref["f"][both]) / np.abs(ref["f"][both])
-        out["objective_gap_median"] = float(np.median(gap)) if gap.size else math.nan
+        out["objective_gap"] = out["objective_gap_median"] = float(np.median(gap)) if gap.size else math.nan
         out["objective_gap_p95"] = float(np.percentile(gap, 95)) if gap.size else math.nan
         out["within_1e-4_of_ipopt"] = float(np.mean(gap <= 1e-4)) if gap.size else math.nan
         r_med = np.median(ref["time_s"]) / np.median(run["time_s"])
-        out["ipopt_median_over_solver_median"] = float(r_med)
+        out["ratio_of_medians"] = out["ipopt_median_over_solver_median"] = float(r_med)
         out["ipopt_median_over_solver_median_replan"] = float(np.median(ref["time_s"][~first]) / np.median(run["time_s"][~first]))
     return out
 

@@ -3,11 +3,12 @@
 Examples::
 
     python -m harness controller=sqp thrower=slow trials=200
-    python -m harness -m controller=sqp,bgs,hybrid thrower=mechanical,slow,fast,hand_lob
+    python -m harness -m controller=sqp,bgs,hold thrower=mechanical,slow,fast,hand_lob
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
@@ -23,14 +24,21 @@ register()
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> None:
+    hc = HydraConfig.get()
     try:
         run = validate(cfg)
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
+        if hc.mode == RunMode.MULTIRUN:
+            # one bad job of a sweep: recorded as failed, the others still run and aggregate
+            from harness.records import JOB_STATUS, atomic_write_text
+
+            atomic_write_text(Path(hc.runtime.output_dir) / JOB_STATUS,
+                              json.dumps({"status": "failed", "error": f"config error: {exc}"}))
+            return
         raise SystemExit(2) from None
     from harness.run import run_job
 
-    hc = HydraConfig.get()
     try:
         run_job(run, Path(hc.runtime.output_dir))
     except Exception as exc:

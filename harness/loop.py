@@ -192,8 +192,10 @@ def run_trial(
     wall = time.perf_counter()
     trace = None
     stats_loop = {"act_times": [], "deadline_misses": 0, "error": ""}
+    extra: dict = {}
     if throw.reachable:
         trace, stats_loop = run_episode(controller, backend, throw, robot.fk, cfg)
+        extra = backend.diagnostics()
         m = trial_metrics(trace, robot.q_min, robot.q_max, robot.qd_max, robot.qdd_max, cfg.catch_source)
         stats = controller.stats()
         outcome = m.outcome
@@ -259,5 +261,6 @@ def run_trial(
         config_hash=identity.config_hash,
         package_version=package_version(),
         git_commit=git_commit(),
+        extra=json.dumps(extra, sort_keys=True, default=float),
     )
     return record, trace

@@ -201,5 +201,8 @@ class Backend(Protocol):
     def home(self) -> np.ndarray:
         """(7,) home joint configuration the trial starts from."""
 
+    def diagnostics(self) -> dict:
+        """JSON-serialisable per-trial facts (e.g. perception counters) for the record."""
+
     def close(self) -> None:
         """Disconnect."""

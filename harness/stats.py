@@ -225,6 +225,12 @@ def _caught(df: pd.DataFrame) -> np.ndarray:
     return col.to_numpy(dtype=bool)
 
 
+def reachable_mask(df: pd.DataFrame) -> np.ndarray:
+    """(N,) bool: the trials that count. Unreachable throws (outcome ``unreachable`` or
+    ``reachable`` False) are not trials of the controller and leave every denominator."""
+    return ~_unreachable(df)
+
+
 def _unreachable(df: pd.DataFrame) -> np.ndarray:
     mask = (df["outcome"].astype(str) == UNREACHABLE_SPLIT).to_numpy()
     if "reachable" in df.columns:

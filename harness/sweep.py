@@ -90,9 +90,9 @@ class AggregateSweepCallback(Callback):
         sweep_dir = Path(config.hydra.sweep.dir)
         try:
             res = aggregate_sweep(sweep_dir)
-        except FileNotFoundError as exc:
+        except FileNotFoundError as exc:  # no job recorded a single trial
             print(f"sweep aggregation: {exc}", file=sys.stderr)
-            return
+            raise SystemExit(1) from None
         print(f"\nSweep summary ({sweep_dir}/summary.md)")
         print(format_markdown(res.table))
         if len(res.paired):

@@ -49,6 +49,7 @@ import pandas as pd
 
 from harness.records import TRIALS_FILE
 from harness.records import JOB_STATUS
+from harness.stats import reachable_mask  # noqa: F401  (re-exported for the report modules)
 from harness.sweep import collect, find_jobs
 from harness.training_log import (
     TrainingLog,
@@ -270,9 +271,3 @@ def controllers_in_order(trials: pd.DataFrame) -> list[str]:
     return sorted(set(trials["controller"])) if len(trials) else []
 
 
-def reachable_mask(df: pd.DataFrame) -> np.ndarray:
-    """The harness.stats convention: unreachable throws are not trials of the controller."""
-    mask = df["outcome"].astype(str) != "unreachable"
-    if "reachable" in df:
-        mask &= df["reachable"].fillna(True).astype(bool)
-    return mask.to_numpy()

@@ -21,6 +21,7 @@ Restitution in Bullet multiplies the two bodies' coefficients, so the ball's own
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -237,6 +238,11 @@ class PyBulletBackend:
         if self._truth is None:
             self._truth = self._compute_truth()
         return self._truth
+
+    def diagnostics(self) -> dict:
+        """Per-trial facts for the record's ``extra`` column: perception counters, pocket
+        restitution drawn for this trial."""
+        return {"pocket_restitution": self.pocket_restitution, "perception": dataclasses.asdict(self.perception.stats())}
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):

@@ -122,3 +122,15 @@ def test_sweep_with_a_failed_job_still_aggregates(tmp_path):
     summary = (sweep_dir / "summary.md").read_text()
     assert "random.npz" in summary  # the finished job's block
     assert "## Jobs that did not complete" in summary and "missing.npz" in summary
+
+
+def test_sweep_job_with_a_bad_value_fails_alone(tmp_path):
+    """A sweep value out of range fails that job before any of its trials (named in the
+    error); the other jobs run, the summary lists the failed one, the exit code is 1."""
+    res = harness("-m", f"hydra.sweep.dir={tmp_path}", "trials=2", "controller=hold",
+                  "thrower.speed_mps=4.5,-1", check=False)
+    assert res.returncode == 1
+    assert "thrower.speed_mps must be in (0, 20], got -1" in res.stderr
+    summary = (tmp_path / "summary.md").read_text()
+    assert "thrower.speed_mps=4.5" in summary and "thrower.speed_mps=-1" in summary
+    assert not list((tmp_path).rglob("thrower.speed_mps=-1/trials.parquet"))

@@ -51,6 +51,9 @@ class ScriptedBackend:
         return GroundTruth(self.t, p.copy(), np.array([-4.0, 0, 0]), p, r, ROBOT.home, np.zeros(7),
                            self.t >= self.pocket_from - 1e-9, False)
 
+    def diagnostics(self):
+        return {"steps": len(self.calls)}
+
     def close(self):
         pass
 

@@ -4,7 +4,7 @@ The records are built with the harness's own writer (``harness.records.RunRecord
 ``TrialRecord`` rows; ``RunRecords.add`` saves the traces with ``save_trace``) in the sweep layout ``controller/thrower/backend/seedN/
 <overrides>/`` with ``job_status.json``, because ``python -m harness controller=hold
 thrower=mechanical`` did not compose yet when these tests were written (no ``conf/thrower``).
-:func:`test_real_harness_run_reports` runs the real CLI instead, and skips until it works.
+:func:`test_real_harness_run_reports` runs the real CLI.
 """
 
 from __future__ import annotations
@@ -478,18 +478,14 @@ def test_render_trace_gif_20_ticks(tmp_path):
 
 
 def test_real_harness_run_reports(tmp_path):
-    """A small real run of the harness CLI, then its report (skips while the CLI cannot run)."""
-    if not (ROOT / "conf" / "thrower" / "mechanical.yaml").exists():
-        pytest.skip("python -m harness cannot run yet: no conf/thrower/mechanical.yaml")
+    """A small real run of the harness CLI, then its report."""
     run = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "harness", "controller=hold", "thrower=mechanical", "trials=3",
          "progress=false", "save_trajectories=true", f"hydra.run.dir={run}"],
         capture_output=True, text=True, cwd=ROOT, timeout=120,
     )  # fmt: skip
-    if proc.returncode != 0 or not (run / "trials.parquet").exists():
-        lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip() and not ln.startswith("Set the env")]
-        pytest.skip(f"python -m harness does not run yet: {lines[-3:]}")
+    assert proc.returncode == 0 and (run / "trials.parquet").exists(), proc.stderr[-2000:]
     rc, _, err = run_cli(run, "--max-gifs", "1")
     assert rc == 0, err
     table = pd.read_csv(run / "report" / "tables" / "catch_rate.csv")
