@@ -212,3 +212,13 @@ def test_ray_workers_need_ray_or_say_so():
             RayPool(None, 1)
     else:
         pytest.skip("ray is installed; the actor pool is exercised by the slow suite")
+
+
+@pytest.mark.slow
+def test_ray_pool_matches_local_pool(tmp_path):
+    """train.workers=ray (optional extra) gives the same run as the local spawn pool."""
+    pytest.importorskip("ray")
+    base = (*TINY, "train.iterations=2", "train.n_workers=2", "train.eval_every=2", "train.eval_trials=2")
+    local = train(composed(*base), tmp_path / "local", log=quiet)
+    ray_run = train(composed(*base, "train.workers=ray"), tmp_path / "ray", log=quiet)
+    assert np.array_equal(local["theta"], ray_run["theta"])
