@@ -46,12 +46,13 @@ def main() -> None:
     ap.add_argument("--out", default="benchmarks/results/sim_speed.json")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--physics-rate", type=float, default=600.0)
+    ap.add_argument("--solver-iterations", type=int, default=SimConfig().solver_iterations)
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     robot = load_robot()
     throws = make_ledger(ThrowerConfig(), 0, args.episodes, robot.workspace(), LACROSSE)
-    backend = PyBulletBackend(SimConfig(physics_rate_hz=args.physics_rate), robot=robot)
+    backend = PyBulletBackend(SimConfig(physics_rate_hz=args.physics_rate, solver_iterations=args.solver_iterations), robot=robot)
     n_ticks = int(round(EPISODE_S / CONTROL_PERIOD_S))
     rtf, sps, resets = [], [], []
     for th in throws:
@@ -83,6 +84,7 @@ def main() -> None:
         "episodes": len(throws),
         "episode_s": EPISODE_S,
         "physics_rate_hz": args.physics_rate,
+        "solver_iterations": args.solver_iterations,
         "perception": "on (noisy stereo + EKF + occlusion ray casts)",
         "machine": platform.processor() or platform.machine(),
         "pybullet_api": p.getAPIVersion(),
