@@ -421,6 +421,25 @@ def test_thread_mode_measured_latency(robot):
 # ----------------------------------------------------------------------------------------------
 
 
+def test_cradle_brakes_before_a_limit_within_acceleration_limits(robot):
+    """Started with a3 racing toward its upper limit (the hand-lob case that used to hit the
+    limit at speed), the cradle brakes in time: no position or acceleration limit is broken."""
+    params = CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5)
+    limits = CradleLimits.from_robot(robot)
+    q0 = np.asarray(robot.home, float).copy()
+    qd0 = np.zeros(N_Q)
+    q0[3], qd0[3] = robot.q_max[3] - 0.06, 1.4  # stopping distance 1.4^2 / 40 = 0.049 rad
+    cr = Cradle(robot, params, limits)
+    cr.start(0.0, q0, qd0)
+    T = CONTROL_PERIOD_S
+    prev_qd = qd0
+    for k in range(1, int(1.0 / T)):
+        q, qd = cr.advance(k * T)
+        assert np.all(q <= robot.q_max + 1e-12) and np.all(q >= robot.q_min - 1e-12)
+        assert np.all(np.abs(qd - prev_qd) / T <= limits.qdd_a * (1 + 1e-9) + 1e-9), k
+        prev_qd = qd
+
+
 def test_cradle_brings_head_to_rest_net_up(robot, planner):
     ball = ball_of(*throw(0.1, 0.3))
     best, _ = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)

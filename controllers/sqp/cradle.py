@@ -118,6 +118,15 @@ def cradle_step(
     excess = float(np.max(np.abs(u) / a))
     if excess > 1.0:
         u = u / excess
+    # a joint that, after this step, could no longer brake to rest (at qdd_a, with one step of
+    # slack) before its limit brakes at full deceleration now, whatever the twist asks: the
+    # common scaling above can otherwise carry it into the limit at speed
+    q_t = q + qd * dt + 0.5 * u * dt * dt
+    qd_t = qd + u * dt
+    reach = qd_t * np.abs(qd_t) / (2 * a) + qd_t * dt
+    brake_up = (qd_t > 0) & (q_t + reach > limits.q_max)
+    brake_dn = (qd_t < 0) & (q_t + reach < limits.q_min)
+    u = np.where(brake_up, -a, np.where(brake_dn, a, u))
     q_next = q + qd * dt + 0.5 * u * dt * dt
     qd_next = qd + u * dt
     q_next = np.clip(q_next, limits.q_min, limits.q_max)

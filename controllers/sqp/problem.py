@@ -29,10 +29,14 @@ Constraints (all with constant bounds, so the NLP structure never changes):
 2. velocity at the stage values ``qd[k+1]``, k = 0..N-1 (qd[0] is a parameter);
 3. position at the stage endpoints ``q[k+1]``;
 4. position at the interior extremum (Case 2), see below;
-5. horizon: ``t_f - t0 in [dt_min, horizon_max_s]``;
-6. endpoint (eq. end_constraints): ``||p_h - p_o_hat(t_f)||^2 <= eps_p^2`` (squared: smooth)
+5. terminal braking (beyond the paper): ``q_lo <= q_f + qd_f |qd_f| / (2 qdd_a) <= q_hi``, the
+   arm can brake to rest from the catch state inside its limits, so the cradle never meets a
+   limit at speed (without it ~half the hand-lob cradles hit a3's limit and stopped it within
+   one tick, an acceleration violation);
+6. horizon: ``t_f - t0 in [dt_min, horizon_max_s]``;
+7. endpoint (eq. end_constraints): ``||p_h - p_o_hat(t_f)||^2 <= eps_p^2`` (squared: smooth)
    and ``(R_h e2)^T v_hat / ||v_hat|| >= cos eps_r``;
-7. bounds ``dt[k] >= dt_min > 0`` (no zero-length stage: keeps the stage map regular).
+8. bounds ``dt[k] >= dt_min > 0`` (no zero-length stage: keeps the stage map regular).
 
 Case 2 written smoothly (the design choice)
     The paper's extremum ``q_hat = q + qd|qd| / (2 qdd_a)`` only applies when the stage
@@ -424,6 +428,9 @@ class CatchProblem:
                 np.concatenate([np.r_[np.full(N_Q, -np.inf), self.q_lo] for _ in range(n)]),
                 np.concatenate([np.r_[self.q_hi, np.full(N_Q, np.inf)] for _ in range(n)]),
             ),
+            # beyond the paper: from the catch state the arm can still brake to rest at qdd_a inside
+            # its position limits, so the cradle that follows never meets a limit at speed
+            ("terminal_braking", qf + qdf * ca.fabs(qdf) / (2 * ca.DM(self.qdd_a)), self.q_lo, self.q_hi),
             ("horizon", horizon, sp.dt_min_s * n, sp.horizon_max_s),
             ("catch_position", g_end[0], -np.inf, sp.eps_p_m**2),
             ("catch_orientation", g_end[1], math.cos(sp.eps_r_rad), np.inf),
