@@ -156,3 +156,38 @@ def test_unreachable_throw_is_recorded_not_run():
     be = ScriptedBackend()
     rec, trace = run_trial(ScriptedController(), be, replace(THROW, reachable=False), ROBOT, LoopConfig(), IDENT)
     assert rec.outcome == Outcome.UNREACHABLE.value and trace is None and be.calls == []
+
+
+def test_solver_fault_mid_trial_is_a_recorded_outcome():
+    """SQP in PyBullet with its re-plans raising after the first plan: the trial finishes with
+    a recorded outcome and counted exceptions; nothing reaches the loop."""
+    from hydra import compose, initialize_config_dir
+
+    from harness.ball import Predictor
+    from harness.config import register, validate
+    from harness.run import build_backend, build_controller
+    from harness.throws import make_ledger
+
+    register()
+    from pathlib import Path
+
+    conf = Path(__file__).resolve().parent.parent / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        run = validate(compose(config_name="config", overrides=["controller=sqp", "loop.latency_mode=modelled"]))
+    ctl = build_controller(run, ROBOT, Predictor(run.predictor_model, run.ball))
+    be = build_backend(run, ROBOT)
+    try:
+        def broken(*args, **kwargs):
+            raise RuntimeError("injected solver fault")
+
+        ctl.planner.replan = broken  # first plans still work, every re-plan raises
+        throw = make_ledger(run.thrower, 0, 1, ROBOT.workspace(), run.ball)[0]
+        rec, _ = run_trial(ctl, be, throw, ROBOT, run.loop, IDENT)
+    finally:
+        ctl.close()
+        be.close()
+    import json
+
+    counts = json.loads(rec.status_counts)
+    assert rec.error == "" and rec.outcome in {o.value for o in Outcome}
+    assert counts.get("exception", 0) > 0, counts
