@@ -183,15 +183,27 @@ def file_fingerprint(path: str) -> str:
     return "missing"
 
 
-def config_hash(cfg: DictConfig) -> str:
+RUN_SIZE_KEYS = ("trials", "progress", "start_trial", "save_trajectories", "sweep_name", "hydra")
+
+
+def config_hash(cfg: DictConfig, ignore: tuple[str, ...] = (), fingerprint_checkpoint: bool = True) -> str:
     """Hash of everything that changes a trial's result (not trials/progress/start_trial),
     including the *contents* of a controller's checkpoint file: a retrained policy at the same
-    path is a different configuration."""
+    path is a different configuration. ``ignore``: extra dotted keys (e.g. "train.iterations")
+    left out; ``fingerprint_checkpoint=False`` hashes the checkpoint path only (training
+    overwrites the file it exports to)."""
     container = OmegaConf.to_container(cfg, resolve=True)
-    for key in ("trials", "progress", "start_trial", "save_trajectories", "sweep_name", "hydra"):
+    for key in RUN_SIZE_KEYS:
         container.pop(key, None)
+    for dotted in ignore:
+        *parents, leaf = dotted.split(".")
+        node = container
+        for part in parents:
+            node = node.get(part, {}) if isinstance(node, dict) else {}
+        if isinstance(node, dict):
+            node.pop(leaf, None)
     ckpt = container.get("controller", {}).get("checkpoint")
-    if isinstance(ckpt, str) and ckpt:
+    if fingerprint_checkpoint and isinstance(ckpt, str) and ckpt:
         container["controller"]["checkpoint_sha256"] = file_fingerprint(ckpt)
     blob = json.dumps(container, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]

@@ -43,7 +43,6 @@ training rollouts do not update it, which keeps every rollout a pure function of
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import io
 import json
 import math
@@ -63,7 +62,7 @@ from omegaconf import DictConfig, OmegaConf
 from controllers.bgs.optimizer import BGSConfig
 from controllers.bgs.pretrain import PretrainConfig
 from controllers.bgs.rewards import RewardConfig
-from harness.config import ConfigError, RootSchema, register, schema_of, to_domain, validate
+from harness.config import ConfigError, RootSchema, config_hash, register, schema_of, to_domain, validate
 
 WORKERS = ("local", "ray")
 PHASES = ("sim", "finetune")
@@ -196,15 +195,12 @@ def train_config(node: DictConfig | dict) -> TrainConfig:
         raise ConfigError(msg) from None
 
 
+RESUMABLE_TRAIN_KEYS = ("iterations", "max_episodes", "workers", "n_workers", "export_path", "checkpoint_every")
+
+
 def _resume_key(cfg: DictConfig) -> str:
     """Hash of what must not change across a resume (not the schedule length or the workers)."""
-    c = OmegaConf.to_container(cfg, resolve=True)
-    for k in ("trials", "progress", "start_trial", "save_trajectories", "sweep_name", "hydra"):
-        c.pop(k, None)
-    t = c.get("train", {})
-    for k in ("iterations", "max_episodes", "workers", "n_workers", "export_path", "checkpoint_every"):
-        t.pop(k, None)
-    return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return config_hash(cfg, ignore=tuple(f"train.{k}" for k in RESUMABLE_TRAIN_KEYS), fingerprint_checkpoint=False)
 
 
 # ----------------------------------------------------------------------------- rollouts
