@@ -45,9 +45,17 @@ def test_defaults():
 
 
 def test_experiment_presets_compose():
+    """Each preset composes, and every value its sweep lists is an option that validates."""
     for exp in options("experiment"):
-        cfg = composed(f"+experiment={exp}")
-        validate(cfg)
+        validate(composed(f"+experiment={exp}"))
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            hcfg = compose(config_name="config", overrides=[f"+experiment={exp}"], return_hydra_config=True)
+        params = hcfg.hydra.sweeper.params or {}
+        assert params, f"experiment {exp} sweeps nothing"
+        for group, values in params.items():
+            for value in str(values).split(","):
+                assert value in options(group), f"{exp}: {group}={value} is not an option"
+                validate(composed(f"+experiment={exp}", f"{group}={value}"))
 
 
 @pytest.mark.parametrize(
