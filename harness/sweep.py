@@ -9,6 +9,7 @@ still contributes the trials it recorded, and is listed.
 from __future__ import annotations
 
 import json
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,13 +57,46 @@ def collect(sweep_dir: Path) -> SweepResult:
     return SweepResult(trials, table, paired, incomplete)
 
 
+_OVERRIDE_ITEM = re.compile(r"^[+~]{0,2}[A-Za-z_][\w.\-/]*=.*$")
+
+
+def parse_overrides(job_path: Path | str) -> dict[str, str]:
+    """Hydra ``override_dirname`` items (``key=value`` joined by commas) found in the path's
+    components, e.g. ``.../seed0/thrower.yaw_deg=-9.5`` -> ``{"thrower.yaw_deg": "-9.5"}``."""
+    out: dict[str, str] = {}
+    for part in Path(job_path).parts:
+        if "=" not in part:
+            continue
+        items = part.split(",")
+        if not all(_OVERRIDE_ITEM.match(it) for it in items):
+            continue
+        for it in items:
+            key, value = it.split("=", 1)
+            out[key.lstrip("+~")] = value
+    return out
+
+
+def controller_label(controller: str, overrides: dict[str, str]) -> str:
+    """The controller as compared: its name plus its ``controller.*`` overrides, so e.g.
+    ``sqp [controller.n_stages=3]`` is paired against ``sqp`` rather than pooled with it."""
+    own = sorted((k, v) for k, v in overrides.items() if k.startswith("controller."))
+    return controller + (f" [{','.join(f'{k}={v}' for k, v in own)}]" if own else "")
+
+
 def _paired(trials: pd.DataFrame) -> pd.DataFrame:
-    """McNemar between controllers on the same condition; the condition is the job path
-    without its controller part, so e.g. yaw sweeps pair per yaw angle."""
+    """McNemar between controllers (labels: :func:`controller_label`) on the same condition:
+    the thrower option and backend from the job path plus the job's non-controller overrides
+    (so e.g. yaw sweeps pair per angle); seeds are pooled, trials pair on (seed, trial). The
+    report (``reports/load.py``) labels jobs with the same two functions."""
     df = trials.copy()
-    df["condition"] = [
-        "/".join(part for i, part in enumerate(job.split("/")) if i != 0) for job in df["job"]
-    ]
+    labels, conditions = [], []
+    for job, ctrl in zip(df["job"], df["controller"]):
+        ov = parse_overrides(job)
+        parts = Path(job).parts
+        other = sorted((k, v) for k, v in ov.items() if not k.startswith("controller."))
+        conditions.append("/".join(parts[1:3]) + "".join(f" {k}={v}" for k, v in other))
+        labels.append(controller_label(str(ctrl), ov))
+    df["controller"], df["condition"] = labels, conditions
     return mcnemar_table(df, by=("thrower", "backend", "condition"))
 
 

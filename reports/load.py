@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,7 +49,7 @@ import pandas as pd
 from harness.records import TRIALS_FILE
 from harness.records import JOB_STATUS
 from harness.stats import reachable_mask  # noqa: F401  (re-exported for the report modules)
-from harness.sweep import collect, find_jobs
+from harness.sweep import collect, controller_label, find_jobs, parse_overrides
 from harness.training_log import (
     TrainingLog,
     TrainingLogError,
@@ -60,9 +59,6 @@ from harness.training_log import (
 
 # Conditions in the order of the paper's figures; the rest sort after these, by name.
 THROWER_ORDER = ("slow", "mechanical", "fast", "hand_lob", "yaw")
-_OVERRIDE_ITEM = re.compile(r"^[+~]{0,2}[A-Za-z_][\w.\-/]*=.*$")
-
-
 class NothingToReport(RuntimeError):
     """No usable trial records or training logs in the given directories (exit code 2)."""
 
@@ -90,22 +86,6 @@ class ReportData:
         return len(self.trials) > 0
 
 
-def parse_overrides(job_path: Path) -> dict[str, str]:
-    """Hydra ``override_dirname`` items (``key=value`` joined by commas) found in the path's
-    components, e.g. ``.../seed0/thrower.yaw_deg=-9.5`` -> ``{"thrower.yaw_deg": "-9.5"}``."""
-    out: dict[str, str] = {}
-    for part in Path(job_path).parts:
-        if "=" not in part:
-            continue
-        items = part.split(",")
-        if not all(_OVERRIDE_ITEM.match(it) for it in items):
-            continue
-        for it in items:
-            key, value = it.split("=", 1)
-            out[key.lstrip("+~")] = value
-    return out
-
-
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -117,11 +97,9 @@ def label_job(df: pd.DataFrame, job_path: Path) -> pd.DataFrame:
     """Add controller/condition/yaw labels (module docstring) to one job's records."""
     df = df.copy()
     overrides = parse_overrides(job_path)
-    ctrl_ov = {k: v for k, v in overrides.items() if k.startswith("controller.")}
     other_ov = {k: v for k, v in overrides.items() if not k.startswith("controller.") and k != "thrower.yaw_deg"}
     df.insert(0, "controller_name", df["controller"].astype(str))
-    suffix = f" [{','.join(f'{k}={v}' for k, v in sorted(ctrl_ov.items()))}]" if ctrl_ov else ""
-    df["controller"] = df["controller_name"] + suffix
+    df["controller"] = [controller_label(c, overrides) for c in df["controller_name"]]
     yaw = _float(overrides["thrower.yaw_deg"]) + 0.0 if "thrower.yaw_deg" in overrides else math.nan
     df["yaw_source"] = "override" if math.isfinite(yaw) else ""
     if not math.isfinite(yaw) and "yaw_cmd_deg" in df and len(df):

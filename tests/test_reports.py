@@ -412,7 +412,7 @@ def test_single_run_dir_and_missing_figures(tmp_path):
 
 
 def test_yaw_condition_from_override_or_median(tmp_path):
-    from reports.load import label_job, parse_overrides
+    from reports.load import label_job, parse_overrides  # parse_overrides lives in harness.sweep
 
     assert parse_overrides(Path("a/sqp/yaw/sim/seed0/thrower.yaw_deg=-9.5,ball=tennis")) == {
         "thrower.yaw_deg": "-9.5", "ball": "tennis"}
