@@ -82,8 +82,9 @@ def test_controller_from_checkpoint_checks_the_architecture(tmp_path, theta):
 
 def test_config_group_builds_the_controller_through_the_composition_root(tmp_path, theta):
     """conf/controller/bgs.yaml -> harness.config schema -> harness.run.build_controller."""
-    config = pytest.importorskip("harness.config")
-    run_mod = pytest.importorskip("harness.run")
+    import harness.config as config
+    import harness.run as run_mod
+
     path = str(tmp_path / "bgs.npz")
     save_checkpoint(path, theta, _normaliser(), ARCH)
     yaml = OmegaConf.load(os.path.join(os.path.dirname(__file__), "..", "conf", "controller", "bgs.yaml"))
@@ -204,10 +205,9 @@ def test_from_params_rejects_a_wrong_theta_and_unknown_inference():
 
 
 def test_runs_with_the_project_robot_model(theta):
-    robot_mod = pytest.importorskip("harness.robot")
-    if not hasattr(robot_mod, "load_robot"):
-        pytest.skip("harness.robot.load_robot not written yet")
-    robot = robot_mod.load_robot()
+    from harness.robot import load_robot
+
+    robot = load_robot()
     c = BGSController.from_params(theta, _normaliser(), ARCH, robot, PRED)
     q = np.asarray(robot.home, float)
     c.reset(_obs(0.0, q))

@@ -388,7 +388,9 @@ def test_solver_fault_mid_trial_is_counted_not_raised(robot, controller, monkeyp
     assert st.status_counts.get("exception", 0) >= 5
     assert st.status_counts.get("success", 0) >= 3  # re-plans resumed after the rebuild
     assert not st.failed
-    assert controller.planner.solver._fn is not real_fn or controller.planner.solver.n_rebuilds > 0
+    # the broken instance was detected and rebuilt (a Boom left in place would also not be real_fn)
+    assert controller.planner.solver.n_rebuilds > 0
+    assert type(controller.planner.solver._fn).__name__ != "Boom"
     assert len(out) > 0 and all(np.all(np.isfinite(o[1])) for o in out)
 
 
