@@ -483,3 +483,28 @@ def test_validation_property_yaw(lo, hi, frac, fixed):
         fields_re = r"thrower\.(yaw_min_deg|yaw_max_deg|yaw_deg|right_fraction)"
         with pytest.raises(ValueError, match=fields_re):
             ThrowerConfig(**cfg)
+
+
+@pytest.mark.parametrize("thrower", ["mechanical", "slow", "fast", "hand_lob", "yaw_m9.5", "yaw_8"])
+def test_reachable_means_the_robot_can_reach_it(thrower):
+    """The coarse workspace that flags reachability is checked against the real kinematics:
+    for reachable throws the head can be put (IK) on the ball at mid-window with the net normal
+    along the ball's velocity (the catch pose), in at least 95 % of cases."""
+    from hydra import compose, initialize_config_dir
+
+    from harness.config import register, validate
+    from harness.robot import load_robot
+
+    register()
+    conf = Path(__file__).resolve().parent.parent / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        cfg = validate(compose(config_name="config", overrides=[f"thrower={thrower}"])).thrower
+    robot = load_robot()
+    throws = [t for t in make_ledger(cfg, 3, 40, robot.workspace(), LACROSSE) if t.reachable]
+    solved = 0
+    for t in throws:
+        t_mid = 0.5 * (t.intercept_t0 + t.intercept_t1)
+        p, v = integrate(t.release_pos, t.release_vel, t.spin, [t_mid], LACROSSE)
+        _, ok = robot.ik(p[0], v[0] / np.linalg.norm(v[0]))
+        solved += ok
+    assert len(throws) >= 38 and solved >= 0.95 * len(throws), f"{solved}/{len(throws)}"
