@@ -6,6 +6,7 @@ defaults:
   - thrower: mechanical
   - backend: sim
   - ball: lacrosse
+  - override hydra/help: agile_catch   # conf/hydra/help/agile_catch.yaml: `agile-catch --help`
   - _self_
 
 trials: 20              # number of throws (trial indices start_trial .. start_trial+trials-1)
@@ -27,6 +28,7 @@ loop:
 
 hydra:
   job:
+    name: agile-catch   # the job's log is <run dir>/agile-catch.log (was __main__.log), SLURM job name
     config:
       override_dirname:
         exclude_keys: [controller, thrower, backend, seed, trials, progress, start_trial,
