@@ -11,16 +11,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from harness.config import ConfigError
-from harness.train import (
-    STATE_FILE,
-    TrainConfig,
-    _init_worker,
-    _rollouts,
-    WorkerSpec,
-    iteration_throws,
-    train,
-    train_config,
-)
+from harness.train import STATE_FILE, TrainConfig, iteration_throws, train, train_config
+from harness.tune.evaluator import WorkerSpec, close_worker, init_worker, rollouts
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -90,14 +82,22 @@ def test_common_random_numbers_share_throws():
     from controllers.bgs.policy import init_flat
     from controllers.bgs import pretrain as pt
 
+    from controllers.bgs.tunable import BGSPolicyTunable
+    from harness.tune.objectives import RewardObjective
+
     arch = run.controller.arch()
-    spec = WorkerSpec(run.backend_target, run.backend, run.ball, run.predictor_model, arch, run.loop, tc.reward)
-    _init_worker(spec)
     theta = np.asarray(init_flat(jax.random.PRNGKey(1), arch, 0.5), np.float32)
     robot = load_robot()
     bp, bv = pt.ball_truth(plus[0], LACROSSE, 20)
     norm = pt.default_normaliser(robot, arch, bp, bv)
-    assert _rollouts(theta, norm, plus[0]) == _rollouts(theta, norm, minus[0])
+    spec = WorkerSpec(run.backend_target, run.backend, run.ball, run.predictor_model, run.loop,
+                      BGSPolicyTunable(arch, norm, theta), RewardObjective(tc.reward))
+    init_worker(spec)
+    try:
+        a, b = rollouts(theta, plus[0]), rollouts(theta, minus[0])
+    finally:
+        close_worker()
+    assert a == b and all(np.isfinite(r.objective) for r in a)
 
 
 def test_tiny_run_checkpoint_and_log(tmp_path):
@@ -206,9 +206,9 @@ def test_ray_workers_need_ray_or_say_so():
     try:
         import ray  # noqa: F401
     except ImportError:
-        from harness.train import RayPool
+        from harness.tune.evaluator import RayPool
 
-        with pytest.raises(ConfigError, match=r"pip install -e \.\[ray\]"):
+        with pytest.raises(ConfigError, match=r"train\.workers=ray needs .*pip install -e \.\[ray\]"):
             RayPool(None, 1)
     else:
         pytest.skip("ray is installed; the actor pool is exercised by the slow suite")
