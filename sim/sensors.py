@@ -1,0 +1,205 @@
+"""Modelled robot sensors of the simulator: joint feedback (EGM) and the pocket's proximity sensor.
+
+Both are small per-trial state objects that the backend feeds with the true state at their own
+sample times and asks for what a controller would have at ``t_now``. Their random numbers come
+from the trial's own streams (``harness.throws.trial_rng``), a fixed block of variates per
+sample, so a trial replays exactly and two configurations share their draws.
+
+Joint feedback (``model="encoder"``)
+    The robot controller reports joint positions and velocities every ``period_s`` (EGM: 4 ms,
+    250 Hz), on a grid whose phase relative to the release is drawn per trial (the robot's clock
+    runs free of the thrower). A sample reaches the controller ``latency_s`` after it was taken:
+    default 5 ms, the paper's "vision/hardware joint data processing takes about 5 ms" applied
+    to the joint path (**assumption**: the paper does not split it). So the newest reading is
+    5-9 ms old. Noise is encoder-level (**assumptions**: ``position_sigma`` 1e-5 rad | m, below the
+    IRB 120's 0.01 mm pose repeatability at its 0.58 m reach; ``velocity_sigma`` 1e-3 rad/s | m/s
+    for the controller's differentiated speed). The reading's ``stamp`` is the sample time, which
+    the backend reports as ``Observation.joint_stamp``. ``model="ideal"``: the exact joint state
+    at the tick, stamped with the tick time (the simulator before this model).
+
+Proximity sensor (``model="sensor"``)
+    Samples at ``rate_hz`` whether the ball's centre lies in the sensor's own detection volume
+    (``robot.yaml: proximity_sensor_volume``, head frame; not the pocket volume the ground-truth
+    flag uses), misses a ball that is there with probability ``false_negative_prob`` per sample,
+    and delivers each reading ``latency_s`` later. Defaults are **assumptions** (a 500 Hz
+    photoelectric/inductive switch, 4 ms response + IO transport, 0.1 % misses: the paper only
+    says it "can reliably detect whether a ball is in the net"). A sample is evaluated at the
+    first physics step at or after its time (at most one physics step late). ``model="truth"``:
+    the ground-truth pocket flag at the tick (the simulator before this model).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+JOINT_SENSOR_MODELS = ("ideal", "encoder")
+PROXIMITY_MODELS = ("truth", "sensor")
+_EPS_T = 1e-9
+
+
+def _check_ranges(prefix: str, obj, ranges: dict[str, tuple[float, float]]) -> None:
+    for key, (lo, hi) in ranges.items():
+        v = getattr(obj, key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+            raise ValueError(f"{prefix}.{key} must be in [{lo}, {hi}], got {v}")
+
+
+@dataclass(frozen=True)
+class JointSensorConfig:
+    """Hydra schema ``backend.joint_sensor``."""
+
+    model: str = "ideal"  # "ideal" (exact, at the tick) | "encoder" (EGM feedback, below)
+    period_s: float = 0.004  # s, feedback cycle (EGM 250 Hz)
+    latency_s: float = 0.005  # s, sample -> controller (assumption: the paper's ~5 ms)
+    position_sigma: float = 1e-5  # rad | m, per sample (assumption)
+    velocity_sigma: float = 1e-3  # rad/s | m/s, per sample (assumption)
+    random_phase: bool = True  # sample grid phase drawn per trial (else samples at k * period_s)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        if self.model not in JOINT_SENSOR_MODELS:
+            raise ValueError(f"backend.joint_sensor.model must be one of {list(JOINT_SENSOR_MODELS)}, got {self.model!r}")
+        _check_ranges("backend.joint_sensor", self, {
+            "period_s": (1e-4, 0.1), "latency_s": (0.0, 0.5),
+            "position_sigma": (0.0, 0.01), "velocity_sigma": (0.0, 1.0),
+        })
+
+
+@dataclass(frozen=True)
+class ProximityConfig:
+    """Hydra schema ``backend.proximity``."""
+
+    model: str = "truth"  # "truth" (ground-truth pocket flag) | "sensor" (below)
+    rate_hz: float = 500.0  # Hz, sample rate (assumption)
+    latency_s: float = 0.004  # s, sample -> controller (assumption)
+    false_negative_prob: float = 0.001  # per sample with the ball in the volume (assumption)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        if self.model not in PROXIMITY_MODELS:
+            raise ValueError(f"backend.proximity.model must be one of {list(PROXIMITY_MODELS)}, got {self.model!r}")
+        _check_ranges("backend.proximity", self, {
+            "rate_hz": (1.0, 100_000.0), "latency_s": (0.0, 0.5), "false_negative_prob": (0.0, 1.0),
+        })
+
+
+@dataclass(frozen=True)
+class JointReading:
+    """A joint-feedback sample: taken at ``stamp`` (s); q (7,), qd (7,)."""
+
+    stamp: float
+    q: np.ndarray
+    qd: np.ndarray
+
+
+@dataclass(frozen=True)
+class SensorCounts:
+    """Per-trial sensor facts for the record."""
+
+    samples: int
+    detections: int  # proximity: samples reporting the ball
+    false_negatives: int  # proximity: ball in the volume, not reported
+
+
+class JointSensor:
+    """EGM-like joint feedback: fixed-period samples with noise, delivered after a latency."""
+
+    def __init__(self, cfg: JointSensorConfig, n_joints: int = 7):
+        self.cfg = cfg
+        self.n = n_joints
+        self.phase_s = 0.0
+        self._samples: list[JointReading] = []
+        self._m = 0
+        self._rng = np.random.default_rng(0)
+
+    def reset(self, rng: np.random.Generator, q0, t0: float = 0.0) -> None:
+        """New trial; the robot has rested at ``q0`` before ``t0``. Draws the grid phase."""
+        self._rng = rng
+        period = self.cfg.period_s
+        u = float(rng.random())  # always drawn, so the noise stream is the same either way
+        self.phase_s = u * period if self.cfg.random_phase else 0.0
+        # the newest sample already delivered at t0, then every later grid time
+        m0 = math.floor((t0 - self.cfg.latency_s - self.phase_s) / period + _EPS_T)
+        self._samples = []
+        self._m = m0
+        q0, zeros = np.asarray(q0, dtype=float), np.zeros(self.n)
+        self.sample(q0, zeros)
+        while self.next_due <= t0 + _EPS_T:  # samples taken at rest, still in transit at t0
+            self.sample(q0, zeros)
+
+    @property
+    def next_due(self) -> float:
+        """Time (s) of the next sample to take."""
+        return self.phase_s + self._m * self.cfg.period_s
+
+    def sample(self, q: np.ndarray, qd: np.ndarray) -> None:
+        """Take the due sample of the true state ``q, qd`` (7,) at :attr:`next_due`."""
+        noise = self._rng.standard_normal(2 * self.n)
+        q_meas = np.asarray(q, dtype=float) + self.cfg.position_sigma * noise[: self.n]
+        qd_meas = np.asarray(qd, dtype=float) + self.cfg.velocity_sigma * noise[self.n:]
+        q_meas.setflags(write=False)  # handed to several observations
+        qd_meas.setflags(write=False)
+        self._samples.append(JointReading(stamp=self.next_due, q=q_meas, qd=qd_meas))
+        self._m += 1
+
+    def reading(self, t_now: float) -> JointReading:
+        """The newest sample delivered by ``t_now`` (stamp + latency <= t_now)."""
+        lat = self.cfg.latency_s
+        for r in reversed(self._samples):
+            if r.stamp + lat <= t_now + _EPS_T:
+                return r
+        return self._samples[0]
+
+    def counts(self) -> SensorCounts:
+        return SensorCounts(samples=len(self._samples), detections=0, false_negatives=0)
+
+
+class ProximitySensor:
+    """Ball-present switch in the head: own volume, per-sample misses, delivery latency."""
+
+    def __init__(self, cfg: ProximityConfig):
+        self.cfg = cfg
+        self._rng = np.random.default_rng(0)
+        self._stamps: list[float] = []
+        self._present: list[bool] = []
+        self._m = 0
+        self._false_negatives = 0
+
+    def reset(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._stamps, self._present = [], []
+        self._m = 0
+        self._false_negatives = 0
+
+    @property
+    def next_due(self) -> float:
+        return self._m / self.cfg.rate_hz
+
+    def sample(self, ball_in_volume: bool) -> None:
+        """Take the due sample, the ball's centre being in the detection volume or not."""
+        u = float(self._rng.random())  # one variate per sample, whatever the ball does
+        present = bool(ball_in_volume) and u >= self.cfg.false_negative_prob
+        if ball_in_volume and not present:
+            self._false_negatives += 1
+        self._stamps.append(self.next_due)
+        self._present.append(present)
+        self._m += 1
+
+    def reading(self, t_now: float) -> bool:
+        """The newest reading delivered by ``t_now``; False before the first."""
+        lat = self.cfg.latency_s
+        for stamp, present in zip(reversed(self._stamps), reversed(self._present)):
+            if stamp + lat <= t_now + _EPS_T:
+                return present
+        return False
+
+    def counts(self) -> SensorCounts:
+        return SensorCounts(samples=len(self._present), detections=int(sum(self._present)),
+                            false_negatives=self._false_negatives)
