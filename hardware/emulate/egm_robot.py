@@ -1,0 +1,162 @@
+"""The emulated IRC5 EGM controller (see hardware/emulate/__init__.py)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+
+import numpy as np
+
+from harness.robot import load_robot
+
+from hardware.egm.codec import EgmDecodeError, decode_sensor, encode_robot
+from hardware.emulate import bus
+from hardware.emulate.servo import DeadTime, ServoParams, servo_advance
+
+HISTORY = 400  # received references kept for the stats query (1.6 s at 250 Hz)
+
+
+class EgmRobotEmulator:
+    def __init__(self, sensor_addr, period_s: float, dead_time_s: float, bandwidth_hz: float, damping: float,
+                 comm_timeout_s: float, max_speed_deviation_dps: float, q0, bus_addrs=(), **_):
+        robot = load_robot()
+        self.sensor_addr = tuple(sensor_addr)
+        self.period_s = period_s
+        self.comm_timeout_s = comm_timeout_s
+        self.max_dev = math.radians(max_speed_deviation_dps)  # rad/s (the rail: mm/s -> m/s below)
+        self.max_dev_vec = np.full(7, self.max_dev)
+        self.max_dev_vec[0] = max_speed_deviation_dps / 1000.0
+        self.params = ServoParams(bandwidth_hz, damping, dead_time_s, np.asarray(robot.qd_max),
+                                  np.asarray(robot.qdd_max))
+        self.q = np.asarray(q0, dtype=float).copy()
+        self.qd = np.zeros(7)
+        self.ref_q, self.ref_qd = self.q.copy(), np.zeros(7)
+        self.dead = DeadTime(dead_time_s, (self.q, self.qd))
+        self.bus_addrs = [tuple(a) for a in bus_addrs]
+        self.sock = bus.udp_socket()
+        self.ctrl = bus.udp_socket()
+        self.motors_on = True
+        self.mci_running = False  # until the first EgmSensor arrives
+        self.seqno = 0
+        self.t0 = time.monotonic()
+        self.last_rx = None
+        self.stats = {"cycles": 0, "received": 0, "decode_errors": 0, "missed": 0, "comm_timeouts": 0,
+                      "rtt_s": deque(maxlen=20000), "late_cycles": 0}
+        self.history: deque = deque(maxlen=HISTORY)  # (t_ns, max |speedRef|, max |planned - q|)
+        self.timeout_events: list[dict] = []
+        self._replied = True
+
+    def ports(self) -> dict:
+        return {"egm": self.sock.getsockname()[1], "control": self.ctrl.getsockname()[1]}
+
+    # -- one cycle --------------------------------------------------------------------------
+    def _receive(self, now: float, t_send: float | None) -> None:
+        for data, addr in bus.drain(self.sock):
+            try:
+                cmd = decode_sensor(data)
+            except EgmDecodeError:
+                self.stats["decode_errors"] += 1
+                continue
+            self.stats["received"] += 1
+            if t_send is not None and not self._replied:
+                self.stats["rtt_s"].append(now - t_send)
+                self._replied = True
+            prev = self.ref_qd
+            qd = np.clip(cmd.qd, prev - self.max_dev_vec, prev + self.max_dev_vec)  # MaxSpeedDeviation
+            self.ref_q, self.ref_qd = cmd.q, qd
+            if not self.mci_running:
+                self.mci_running = True  # the RAPID loop re-enters EGMRunJoint
+                self.dead.reset(self.q, np.zeros(7), now)
+            self.dead.push(now, cmd.q, qd)
+            self.last_rx = now
+            self.history.append((time.monotonic_ns(), float(np.max(np.abs(cmd.qd))),
+                                 float(np.max(np.abs(cmd.q - self.q)))))
+
+    def _control(self) -> None:
+        for msg, addr in bus.drain_json(self.ctrl):
+            cmd = msg.get("cmd")
+            if cmd == "motors":
+                self.motors_on = bool(msg["on"])
+            elif cmd == "sensor_addr":
+                self.sensor_addr = tuple(msg["addr"])
+            elif cmd == "stats":
+                bus.send(self.ctrl, addr, self.snapshot())
+
+    def snapshot(self) -> dict:
+        rtt = np.asarray(self.stats["rtt_s"], dtype=float)
+        return {
+            "cycles": self.stats["cycles"], "received": self.stats["received"],
+            "decode_errors": self.stats["decode_errors"], "missed": self.stats["missed"],
+            "late_cycles": self.stats["late_cycles"], "comm_timeouts": self.stats["comm_timeouts"],
+            "rtt_n": int(rtt.size),
+            "rtt_median_s": float(np.median(rtt)) if rtt.size else None,
+            "rtt_p99_s": float(np.quantile(rtt, 0.99)) if rtt.size else None,
+            "rtt_max_s": float(rtt.max()) if rtt.size else None,
+            "mci_running": self.mci_running, "motors_on": self.motors_on,
+            "q": self.q.tolist(), "qd": self.qd.tolist(),
+            "history": [list(h) for h in self.history],
+            "timeout_events": self.timeout_events[-20:],
+        }
+
+    def _advance(self, now: float) -> None:
+        if not self.motors_on:
+            self.qd = np.zeros(7)  # brakes on
+            self.dead.reset(self.q, self.qd, now)
+            return
+        q_ref, qd_ref, t_ref = self.dead.current(now)
+        # first-order hold of the reference from when it took effect
+        span = self.period_s
+        q_ref = q_ref + qd_ref * max(0.0, now - span - t_ref)
+        self.q, self.qd = servo_advance(self.q, self.qd, q_ref, qd_ref, span, self.params)
+
+    def _check_timeout(self, now: float) -> None:
+        if self.mci_running and self.last_rx is not None and now - self.last_rx > self.comm_timeout_s:
+            self.mci_running = False  # CommTimeout: EGM ends, the robot stops where it is
+            self.stats["comm_timeouts"] += 1
+            self.timeout_events.append({"t_ns": time.monotonic_ns(), "speed": float(np.max(np.abs(self.qd)))})
+            self.dead.reset(self.q, np.zeros(7), now)
+            self.ref_q, self.ref_qd = self.q.copy(), np.zeros(7)
+
+    def run(self, life: bus.Lifetime) -> None:
+        period = self.period_s
+        next_t = time.monotonic()
+        t_send = None
+        while life.alive():
+            now = time.monotonic()
+            if now < next_t:
+                bus.wait_readable([self.sock, self.ctrl], next_t - now)
+                now = time.monotonic()
+                self._receive(now, t_send)
+                self._control()
+                continue
+            if now - next_t > period:
+                self.stats["late_cycles"] += 1
+                next_t = now
+            self._receive(now, t_send)
+            if t_send is not None and not self._replied and self.mci_running:
+                self.stats["missed"] += 1
+            self._check_timeout(now)
+            self._advance(now)
+            clock_us = int((now - self.t0) * 1e6)
+            self.seqno += 1
+            buf = encode_robot(self.seqno, clock_us // 1000, clock_us, self.q, self.ref_q, self.motors_on,
+                               self.mci_running, True, convergence_met=bool(np.max(np.abs(self.ref_q - self.q)) < 1e-3))
+            try:
+                self.sock.sendto(buf, self.sensor_addr)
+            except OSError:
+                pass
+            t_send = time.monotonic()
+            self._replied = False
+            self.stats["cycles"] += 1
+            truth = {"kind": "joints", "t_ns": time.monotonic_ns(), "q": self.q.tolist(), "qd": self.qd.tolist()}
+            for a in self.bus_addrs:
+                bus.send(self.ctrl, a, truth)
+            next_t += period
+
+
+def main(cfg: dict) -> None:
+    emu = EgmRobotEmulator(**cfg)
+    life = bus.Lifetime(cfg.get("max_s", 600.0), cfg.get("parent_pid"), rt_priority=20)
+    bus.announce(**emu.ports())
+    emu.run(life)

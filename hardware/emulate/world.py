@@ -1,0 +1,136 @@
+"""The emulated ball world and stereo tracker (see hardware/emulate/__init__.py).
+
+The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`,
+the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (extrapolated
+along their velocity from the newest bus sample). Capture is kinematic: once the ball centre
+is in the pocket's sensor volume it keeps its pose in the head frame. Camera frames on a
+``tracker_rate_hz`` grid are published ``tracker_latency_s`` after mid-exposure as tracker
+datagrams: position + N(0, noise^2), velocity + N(0, (noise x rate)^2), a diagonal covariance
+that says so, ``n_views = 2``; a dropout frame (and every frame without a ball in flight) is
+published with BALL clear. The world's ball is also sent on the bus for the sensor emulator.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from harness.ball import BallParams, rk4_step
+from harness.robot import load_robot
+
+from hardware.emulate import bus
+from hardware.tracker.datagram import FLAG_BALL, FLAG_RELEASE, TrackerDatagram, pack
+
+WORLD_DT_S = 0.002
+
+
+class World:
+    """Ball state in world coordinates (pure stepping; times in s on CLOCK_MONOTONIC)."""
+
+    def __init__(self, ball: BallParams):
+        self.robot = load_robot()
+        self.ball = ball
+        self.flying = False
+        self.p = np.full(3, np.nan)
+        self.v = np.zeros(3)
+        self.spin = np.zeros(3)
+        self.caught_local: np.ndarray | None = None
+        self.release_t: float | None = None
+
+    def release(self, t: float, p, v, spin) -> None:
+        self.p, self.v, self.spin = np.asarray(p, float), np.asarray(v, float), np.asarray(spin, float)
+        self.flying, self.caught_local, self.release_t = True, None, t
+
+    def step(self, dt: float, head_pos: np.ndarray | None, head_rot: np.ndarray | None) -> None:
+        if not self.flying:
+            return
+        if self.caught_local is not None and head_pos is not None:
+            new_p = head_pos + head_rot @ self.caught_local
+            self.v = (new_p - self.p) / dt
+            self.p = new_p
+            return
+        self.p, self.v = rk4_step(self.p, self.v, self.spin, dt, self.ball)
+        if self.p[2] <= self.ball.radius_m:
+            self.p[2] = self.ball.radius_m
+            self.v = np.zeros(3)
+            self.flying = False  # lies on the floor
+            return
+        if head_pos is not None and self.robot.in_pocket(self.p, head_pos, head_rot):
+            self.caught_local = head_rot.T @ (self.p - head_pos)
+
+
+def head_pose(robot, joints: dict | None, now_ns: int):
+    if joints is None:
+        return None, None
+    dt = (now_ns - joints["t_ns"]) * 1e-9
+    q = np.asarray(joints["q"]) + np.asarray(joints["qd"]) * min(max(dt, 0.0), 0.02)
+    return robot.fk(q)
+
+
+def main(cfg: dict) -> None:
+    life = bus.Lifetime(cfg.get("max_s", 600.0), cfg.get("parent_pid"))
+    world = World(BallParams(**cfg.get("ball", {})))
+    rng = np.random.default_rng(cfg.get("seed", 0))
+    rate, latency = float(cfg["rate_hz"]), float(cfg["latency_s"])
+    noise, dropout = float(cfg["noise_m"]), float(cfg["dropout"])
+    tracker_addr = tuple(cfg["tracker_addr"])
+    bus_in = bus.udp_socket()
+    out = bus.udp_socket()
+    sensor_addrs = [tuple(a) for a in cfg.get("bus_addrs", [])]
+    bus.announce(bus=bus_in.getsockname()[1])
+    joints = None
+    seq = 0
+    pending: list[tuple[float, bytes]] = []  # (publish at, datagram)
+    frame_period = 1.0 / rate
+    next_frame = time.monotonic() + frame_period
+    next_world = time.monotonic()
+    first_frame_of_throw = False
+    while life.alive():
+        now = time.monotonic()
+        wake = min(next_world, next_frame, pending[0][0] if pending else next_world)
+        if now < wake:
+            bus.wait_readable([bus_in], wake - now)
+        for msg, _ in bus.drain_json(bus_in):
+            if msg.get("kind") == "joints":
+                joints = msg
+            elif msg.get("kind") == "release":
+                world.release(msg["t_ns"] * 1e-9, msg["p"], msg["v"], msg["spin"])
+                next_frame = msg["t_ns"] * 1e-9 + float(cfg.get("phase_s", 0.0)) + 1e-4  # frames from the release on
+                next_world = msg["t_ns"] * 1e-9
+                first_frame_of_throw = True
+        now = time.monotonic()
+        while next_world <= now:
+            hp, hr = head_pose(world.robot, joints, int(next_world * 1e9))
+            world.step(WORLD_DT_S, hp, hr)
+            truth = {"kind": "ball", "t_ns": int(next_world * 1e9), "p": world.p.tolist(), "flying": world.flying}
+            for a in sensor_addrs:
+                bus.send(out, a, truth)
+            next_world += WORLD_DT_S
+        while next_frame <= now:
+            seq += 1
+            detect = world.flying and rng.random() >= dropout
+            flags = 0
+            if detect:
+                flags = FLAG_BALL | (FLAG_RELEASE if first_frame_of_throw else 0)
+                first_frame_of_throw = False
+                pos = world.p + noise * rng.standard_normal(3)
+                vel = world.v + noise * rate * rng.standard_normal(3) * 0.5
+                cov = np.diag([noise**2] * 3 + [(0.5 * noise * rate) ** 2] * 3)
+                views = 2
+            else:
+                pos = vel = np.full(3, np.nan)
+                cov = np.full((6, 6), np.nan)
+                views = 0
+            exposure_ns = int(next_frame * 1e9)
+            publish = next_frame + latency
+            d = TrackerDatagram(seq=seq, flags=flags, n_views=views, exposure_ns=exposure_ns,
+                                publish_ns=int(publish * 1e9), position=pos, velocity=vel, covariance=cov)
+            pending.append((publish, pack(d)))
+            next_frame += frame_period
+        while pending and pending[0][0] <= now:
+            _, data = pending.pop(0)
+            try:
+                out.sendto(data, tracker_addr)
+            except OSError:
+                pass

@@ -1,0 +1,1 @@
+"""The pocket's proximity (catch) sensor on a serial line."""

@@ -1,0 +1,151 @@
+"""Tracker client: datagrams -> the harness's ball estimate (:class:`harness.protocols.BallEstimate`).
+
+Polled by the backend (each 75 Hz tick and while awaiting the release): it drains the socket,
+drops and counts datagrams from another sender (``wrong_source``), undecodable or of another
+version (``decode`` / ``version``), out of order or repeated (``out_of_order``: seq not newer),
+and stale ones (``stale``: mid-exposure older than ``tracker.stale_s`` on arrival). Stamps are
+converted to trial time with the release's CLOCK_MONOTONIC origin.
+
+``tracker.fuse="filter"`` feeds each detection's position with the position block of its
+covariance as the measurement noise into the harness's drag-aware EKF (the estimator the
+simulator uses); ``"tracker"`` passes the tracker's own (p, v, covariance) through.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.ball import BallParams
+from harness.estimation import BallKalmanFilter, Measurement
+from harness.protocols import BallEstimate
+
+from hardware.config import TrackerConfig
+from hardware.netcheck import bind_udp, resolve_host
+from hardware.tracker.datagram import TrackerDatagram, TrackerDecodeError, unpack
+
+_SEQ_MOD = 2**32
+
+
+@dataclass(frozen=True)
+class Release:
+    """The throw as the tracker saw it leave the thrower."""
+
+    stamp_ns: int  # mid-exposure of the RELEASE frame, CLOCK_MONOTONIC of this PC
+    position: np.ndarray  # (3,) m
+    velocity: np.ndarray  # (3,) m/s
+
+
+class TrackerClient:
+    def __init__(self, cfg: TrackerConfig, ball: BallParams, frame_rate_hz: float = 125.0):
+        self.cfg = cfg
+        self.source_ip = resolve_host("tracker.source_host", cfg.source_host)
+        self._filter = BallKalmanFilter(ball, frame_period_s=1.0 / frame_rate_hz)
+        self._sock = None
+        self.counters: dict[str, int] = {}
+        self.new_trial()
+        self._last_seq: int | None = None
+
+    def open(self) -> None:
+        self._sock = bind_udp("tracker", self.cfg.bind_host, self.cfg.port)
+
+    @property
+    def port(self) -> int:
+        return self._sock.getsockname()[1]
+
+    def close(self) -> None:
+        if self._sock is not None:
+            self._sock.close()
+            self._sock = None
+
+    def new_trial(self) -> None:
+        self.counters = {k: 0 for k in ("received", "detections", "no_ball", "wrong_source", "decode",
+                                        "version", "out_of_order", "stale", "fused")}
+        self.release: Release | None = None
+        self._t0_ns: int | None = None
+        self._filter.reset()
+        self._estimate: BallEstimate | None = None
+        self._n_detections = 0
+        self.last_datagram_ns: int | None = None
+        self.fault: str | None = None
+
+    def flush(self) -> None:
+        """Discard everything queued (datagrams of a previous throw)."""
+        while self._recv() is not None:
+            pass
+
+    def start_at(self, t0_ns: int) -> None:
+        """Trial time 0 = ``t0_ns`` (the release)."""
+        self._t0_ns = t0_ns
+
+    def _recv(self):
+        try:
+            return self._sock.recvfrom(65536)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:
+            return None
+
+    def poll(self) -> BallEstimate | None:
+        """Read everything queued; returns the newest estimate (None before a track)."""
+        c = self.counters
+        while True:
+            item = self._recv()
+            if item is None:
+                break
+            data, addr = item
+            now = time.monotonic_ns()
+            c["received"] += 1
+            if addr[0] != self.source_ip:
+                c["wrong_source"] += 1
+                continue
+            try:
+                d = unpack(data)
+            except TrackerDecodeError as exc:
+                c[exc.kind] += 1
+                if exc.kind == "version":
+                    self.fault = "tracker_version"
+                elif c["decode"] >= self.cfg.decode_limit:
+                    self.fault = self.fault or "tracker_decode"
+                continue
+            if self._last_seq is not None:
+                ahead = (d.seq - self._last_seq) % _SEQ_MOD
+                if ahead == 0 or ahead > _SEQ_MOD // 2:
+                    c["out_of_order"] += 1
+                    continue
+            self._last_seq = d.seq
+            exposure = d.exposure_ns - self.cfg.clock_offset_ns
+            self.last_datagram_ns = now
+            if now - exposure > self.cfg.stale_s * 1e9:
+                c["stale"] += 1
+                continue
+            self._use(d, exposure)
+        return self._estimate
+
+    def _use(self, d: TrackerDatagram, exposure_ns: int) -> None:
+        c = self.counters
+        if not d.has_ball:
+            c["no_ball"] += 1
+            return
+        c["detections"] += 1
+        if d.is_release and self.release is None:
+            self.release = Release(exposure_ns, d.position.copy(), d.velocity.copy())
+        if self._t0_ns is None:
+            return  # before the release nothing is fused (a ball at rest would seed a wrong track)
+        stamp = (exposure_ns - self._t0_ns) * 1e-9
+        self._n_detections += 1
+        if self.cfg.fuse == "filter":
+            self._filter.update(Measurement(stamp=stamp, z=d.position, R=d.covariance[:3, :3]))
+            c["fused"] = self._filter.n_fused_total
+            self._estimate = self._filter.estimate()
+        else:
+            self._estimate = BallEstimate(stamp=stamp, position=d.position, velocity=d.velocity,
+                                          covariance=d.covariance, n_measurements=self._n_detections)
+
+    def check_lost(self, now_ns: int) -> str | None:
+        """``tracker_lost`` once no datagram arrived for ``tracker.lost_s``; else the latched fault."""
+        if self.fault is None and self.last_datagram_ns is not None and now_ns - self.last_datagram_ns > self.cfg.lost_s * 1e9:
+            self.fault = "tracker_lost"
+        return self.fault
