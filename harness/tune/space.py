@@ -109,7 +109,8 @@ class ParamSpace:
             return x.copy()
         x = x.astype(np.float64)
         lo, hi = self._log_bounds()
-        u = np.where(self.log, np.log(np.clip(x, self.low, self.high)), np.clip(x, self.low, self.high))
+        xc = np.clip(x, self.low, self.high)
+        u = np.where(self.log, np.log(np.where(self.log, xc, 1.0)), xc)
         return (u - lo) / (hi - lo)
 
     def search_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -119,3 +120,24 @@ class ParamSpace:
     def as_dict(self, x: np.ndarray) -> dict[str, float]:
         """Natural values by parameter name (bounded spaces; for tuned-parameter files)."""
         return {n: float(v) for n, v in zip(self.names, np.asarray(x, dtype=float).ravel())}
+
+
+def field_space(base: object, params: Sequence[str], table: dict[str, tuple[float, float, bool]],
+                bounds: dict | None, prefix: str) -> ParamSpace:
+    """The box of config fields ``params`` of the frozen config ``base``: (low, high, log) from
+    ``table`` (the tunable fields), ``bounds`` ({name: [low, high]}) narrowing or widening them,
+    starting at ``base``'s values. Errors name ``<prefix>.params`` / ``<prefix>.bounds.<name>``."""
+    bounds = dict(bounds or {})
+    unknown = sorted((set(params) | set(bounds)) - set(table))
+    if unknown:
+        raise SpaceError(f"{prefix}.params: {unknown[0]!r} is not tunable (tunable: {sorted(table)})")
+    out = []
+    for name in params:
+        lo, hi, log = table[name]
+        if name in bounds:
+            b = list(bounds[name])
+            if len(b) != 2:
+                raise SpaceError(f"{prefix}.bounds.{name} must be [low, high], got {b}")
+            lo, hi = float(b[0]), float(b[1])
+        out.append(Param(name, lo, hi, float(getattr(base, name)), log))
+    return ParamSpace.of(out, f"{prefix}.params")

@@ -53,3 +53,13 @@ class Rollout:
     caught: bool
     closest_distance_m: float
     error: str = ""
+
+
+def tuned_yaml(name: str, values: dict[str, float], metadata: dict) -> str:
+    """A ``# @package controller`` Hydra config that sets ``values`` and ``name`` (the export of
+    a tunable over config fields; append it to a run with ``+tune/tuned=<file stem>`` when it
+    lives in ``conf/tune/tuned/``)."""
+    facts = ", ".join(f"{k}={metadata[k]}" for k in sorted(metadata) if isinstance(metadata[k], (int, float, str)))
+    lines = ["# @package controller", f"# Tuned by python -m harness.tune; {facts}", f"name: {name}"]
+    lines += [f"{k}: {float(v)!r}" for k, v in values.items()]
+    return "\n".join(lines) + "\n"
