@@ -62,10 +62,11 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from controllers.bgs.pretrain import PretrainConfig
-from harness.config import ConfigError, RootSchema, config_hash, register, schema_of, to_domain, validate
+from harness.config import ConfigError, config_hash, register, schema_of, to_domain, validate
 from harness.rewards import RewardConfig
 from harness.tune.bgs import BGSConfig
 from harness.tune.checkpoint import STATE_FILE
+from harness.tune.config import root_schema_with
 from harness.tune.evaluator import WORKERS, candidate_throws, reachable_throws
 from harness.tune.objectives import RewardObjective
 from harness.tune.strategies import BGSStrategy
@@ -164,16 +165,8 @@ def register_train() -> None:
     register()
     if _REGISTERED:
         return
-    train_schema = schema_of(TrainConfig)
-    import typing
-
-    hints = typing.get_type_hints(RootSchema)
-    fields = [(f.name, hints[f.name], f) for f in dataclasses.fields(RootSchema)]
-    fields = [(n, t, dataclasses.field(default=f.default) if f.default is not dataclasses.MISSING
-               else dataclasses.field(default_factory=f.default_factory)) for n, t, f in fields]
-    fields.append(("train", train_schema, dataclasses.field(default_factory=train_schema)))
-    root = dataclasses.make_dataclass("TrainRootSchema", fields)
-    ConfigStore.instance().store(name="base_train_config", node=root)
+    ConfigStore.instance().store(name="base_train_config",
+                                 node=root_schema_with("train", schema_of(TrainConfig), "TrainRootSchema"))
     _REGISTERED = True
 
 
