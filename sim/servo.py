@@ -241,7 +241,15 @@ class Servo:
             on_model = abs(q - qm0) <= _ON_MODEL and abs(v - vm0) <= _ON_MODEL
             if not on_model:
                 a += c_p * (qm0 - q) + c_d * (vm0 - v)
-            a_lim = min(max(a, -a_max, a_prev[i] - da_max), a_max, a_prev[i] + da_max)
+            # approach the velocity limit with the acceleration ramping to zero at half the jerk
+            # limit (|a| <= sqrt(jerk_max (qd_max - |qd|)) while it pushes |qd| up; the other
+            # half is the discrete tick's margin), then the jerk limit on the change per tick
+            a_cap = math.sqrt((da_max / h) * max(v_max - abs(v), 0.0))
+            if v >= 0.0:
+                a = min(max(a, -a_max), a_max, a_cap)
+            else:
+                a = min(max(a, -a_max, -a_cap), a_max)
+            a_lim = min(max(a, a_prev[i] - da_max), a_prev[i] + da_max)
             v1 = v + a_lim * h
             if v1 > v_max:
                 a_lim, v1 = (v_max - v) / h, v_max
