@@ -231,6 +231,9 @@ class CellBackend:
     def _await_stream(self) -> None:
         def live():
             state, _ = self.endpoint.link()
+            if state == LinkState.FAULT:  # e.g. a stream that stopped and restarted: start afresh
+                self.endpoint.new_trial()
+                return False
             fb = self.endpoint.feedback()
             return state == LinkState.OK and fb is not None and fb.mci_running and fb.motors_on
         if not wait_until(live, self.cfg.egm.connect_timeout_s):

@@ -127,12 +127,14 @@ class EgmEndpoint:
             self._sock = None
 
     def new_trial(self) -> None:
-        """Clear the latched fault and the watchdog's window (a new trial's reset); the stream
-        state (last seqno, clock offset, feedback) is kept."""
+        """Clear the latched fault, the watchdog's window and the stream's sequence state (a new
+        trial's reset: the robot may have restarted EGM, with seqno and clock from zero). Until
+        the next valid feedback the link is in HOLD."""
         with self._lock:
             self.monitor.reset()
-            if self._fb is not None:
-                self.monitor.feedback(self._fb.stamp_ns)
+            self._last_seq = None
+            self._min_offset_ns = None
+            self._prev_fb = None
             self._stopping = False
             self._cmd = None
 
