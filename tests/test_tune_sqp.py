@@ -1,0 +1,91 @@
+"""SQP weights are NLP parameters: one compiled solver serves every candidate (no rebuild, no
+new C), and a retuned controller plans exactly as one built with those weights."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi
+import numpy as np
+import pytest
+
+from controllers.sqp import solver as solver_module
+from controllers.sqp.config import SQPConfig
+from controllers.sqp.problem import BallPrediction, CatchProblem, CostWeights, ProblemSpec, ballistic_coefficients
+from controllers.sqp.tunable import SQPTunable
+from harness.ball import Predictor
+from harness.config import ConfigError
+from harness.robot import load_robot
+
+BALL = BallPrediction(0.0, ballistic_coefficients(np.array([3.9, 0.1, 0.35]), np.array([-4.6, -0.1, 5.2])))
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+def first_plan(planner, robot):
+    res, _ = planner.first_plan(np.asarray(robot.home, float), np.zeros(7), 0.05, BALL)
+    assert res.ok, res.status
+    return res
+
+
+def test_weights_are_not_part_of_the_compiled_definition(robot):
+    a = CatchProblem(robot, ProblemSpec())
+    b = CatchProblem(robot, dataclasses.replace(ProblemSpec(), w_p=5.0, w_v=10.0, lam=0.5, v_c=1.5))
+    assert a.definition_hash() == b.definition_hash()
+    c = CatchProblem(robot, dataclasses.replace(ProblemSpec(), eps_p_m=0.03))  # a constraint is not a weight
+    assert c.definition_hash() != a.definition_hash()
+
+
+def test_one_compiled_solver_serves_every_candidate(robot, tmp_path, monkeypatch):
+    base = SQPConfig(cache_dir=str(tmp_path))
+    tunable = SQPTunable(base, params=("w_p", "w_v", "lam", "v_c", "command_lead_s", "cradle_k_v"))
+    factory = tunable.bind(robot, Predictor("ballistic"))
+    ctrl = factory.ctrl
+    solver = ctrl.planner.solver
+    library = solver.library
+    assert solver.compiled and library is not None and library.exists()
+    built = {"nlpsol": 0, "compiled_library": 0}
+    real_nlpsol, real_compiled = casadi.nlpsol, solver_module.compiled_library
+
+    def counting_nlpsol(*a, **k):
+        built["nlpsol"] += 1
+        return real_nlpsol(*a, **k)
+
+    def counting_compiled(*a, **k):
+        built["compiled_library"] += 1
+        return real_compiled(*a, **k)
+
+    monkeypatch.setattr(casadi, "nlpsol", counting_nlpsol)
+    monkeypatch.setattr(solver_module.ca, "nlpsol", counting_nlpsol)
+    monkeypatch.setattr(solver_module, "compiled_library", counting_compiled)
+    space = tunable.space()
+    plans = []
+    for z in ([0.2, 0.5, 0.3, 0.6, 0.0, 0.5], [0.9, 0.1, 0.8, 0.2, 1.0, 0.9]):
+        x = space.to_natural(np.array(z))
+        c = factory.controller(x)
+        assert c is ctrl  # the same controller, solver and library for every candidate
+        assert ctrl.config.w_p == pytest.approx(x[0]) and ctrl.cradle.params.k_v == pytest.approx(x[5])
+        assert ctrl.planner.problem.weights == CostWeights(*x[:4])
+        plans.append(first_plan(ctrl.planner, robot))
+    assert built == {"nlpsol": 0, "compiled_library": 0}
+    assert solver.n_rebuilds == 0 and solver.library == library
+    assert sorted(p.name for p in tmp_path.glob("*.so")) == [library.name]
+    assert not np.allclose(plans[0].plan.w(), plans[1].plan.w())  # the weights do change the plan
+    monkeypatch.undo()
+    # ... and exactly as a controller built with those weights from the start (same library)
+    fresh_cfg = dataclasses.replace(base, **tunable.space().as_dict(space.to_natural(np.array([0.9, 0.1, 0.8, 0.2, 1.0, 0.9]))))
+    fresh = SQPTunable(fresh_cfg, params=tunable.params).bind(robot, Predictor("ballistic"))
+    assert fresh.ctrl.planner.solver.library == library
+    assert np.array_equal(first_plan(fresh.ctrl.planner, robot).plan.w(), plans[1].plan.w())
+    factory.close()
+    fresh.close()
+
+
+def test_sqp_tunable_rejects_what_it_cannot_tune():
+    with pytest.raises(ConfigError, match=r"tune\.tunable\.params: 'n_stages' is not tunable"):
+        SQPTunable(SQPConfig(), params=("n_stages",))
+    with pytest.raises(ConfigError, match=r"tune\.tunable\.params\.w_p: init must be in"):
+        SQPTunable(SQPConfig(w_p=5000.0), params=("w_p",))
