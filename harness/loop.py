@@ -33,6 +33,9 @@ from harness.protocols import (
     ThrowSpec,
 )
 from harness.records import TrialRecord, finite_or_nan, git_commit, package_version
+from harness.throws import trial_rng
+
+STREAM_CONTROLLER = 201  # trial_rng stream id handed to a controller's seed_trial
 
 
 @dataclass(frozen=True)
@@ -126,6 +129,9 @@ def run_episode(
 ) -> tuple[EpisodeTrace, dict]:
     """Run one throw; returns the trace and loop statistics (act times, deadline misses, error)."""
     obs = backend.reset(throw)
+    seed_trial = getattr(controller, "seed_trial", None)  # optional: see Controller
+    if seed_trial is not None:
+        seed_trial(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_CONTROLLER))
     controller.reset(obs)
     trace = _TraceBuilder(fk)
     prev = Command(q=np.asarray(obs.q, dtype=float).copy(), qd=np.zeros_like(obs.q))
@@ -210,6 +216,7 @@ def run_trial(
         stats = None
         outcome = Outcome.UNREACHABLE
     solve_ms = np.asarray(stats.solve_times_s if stats else [], dtype=float) * 1e3
+    latency_ms = np.asarray(stats.latencies_s if stats else [], dtype=float) * 1e3
     act_ms = np.asarray(stats_loop["act_times"], dtype=float) * 1e3
     v = np.asarray(throw.release_vel)
     record = TrialRecord(
@@ -251,6 +258,8 @@ def run_trial(
         n_solves=len(solve_ms),
         solve_ms_median=float(np.median(solve_ms)) if solve_ms.size else float("nan"),
         solve_ms_max=float(np.max(solve_ms)) if solve_ms.size else float("nan"),
+        planner_latency_ms_median=float(np.median(latency_ms)) if latency_ms.size else float("nan"),
+        planner_latency_ms_max=float(np.max(latency_ms)) if latency_ms.size else float("nan"),
         act_ms_median=float(np.median(act_ms)) if act_ms.size else float("nan"),
         act_ms_max=float(np.max(act_ms)) if act_ms.size else float("nan"),
         deadline_misses=int(stats_loop["deadline_misses"]),

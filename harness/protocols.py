@@ -145,6 +145,9 @@ class ControllerStats:
     status_counts: dict[str, int] = field(default_factory=dict)
     mode: str = ""  # e.g. the SQP catch mode chosen ("left"/"right"), the policy phase
     failed: bool = False  # True: the controller never produced a usable plan
+    # s, the planner latency applied to each solve (measured wall time, the modelled budget or a
+    # drawn one): when its plan became usable after the observation it was planned from
+    latencies_s: list[float] = field(default_factory=list)
 
     def count(self, status: str) -> None:
         self.status_counts[status] = self.status_counts.get(status, 0) + 1
@@ -152,7 +155,13 @@ class ControllerStats:
 
 @runtime_checkable
 class Controller(Protocol):
-    """A catching controller. Implementations import ``harness`` only."""
+    """A catching controller. Implementations import ``harness`` only.
+
+    Optional: a controller with random draws of its own (e.g. SQP's paper-like planner
+    latencies) defines ``seed_trial(rng: numpy.random.Generator)``; the loop calls it before
+    ``reset`` with the trial's own stream (``harness.throws.trial_rng``, stream
+    ``harness.loop.STREAM_CONTROLLER``), so the draws replay per (seed, thrower, trial).
+    """
 
     name: str
 

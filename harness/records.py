@@ -97,6 +97,9 @@ class TrialRecord:
     git_commit: str
     schema_version: int = SCHEMA_VERSION
     extra: str = field(default="{}")  # JSON object for backend/controller specific values
+    # the planner latency applied per solve (ControllerStats.latencies_s), ms; nan: no planner
+    planner_latency_ms_median: float = float("nan")
+    planner_latency_ms_max: float = float("nan")
 
     def to_row(self) -> dict:
         return dataclasses.asdict(self)

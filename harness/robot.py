@@ -423,6 +423,8 @@ class RobotModel:
         effort_max: (7,) N / N·m, from the URDF (assumption values).
         home: (7,) home / ready configuration (robot.yaml).
         pocket_volume: (min (3,), max (3,)) corners of the pocket sensor box in the head frame.
+        proximity_volume: (min (3,), max (3,)) the modelled proximity sensor's detection box in
+            the head frame (robot.yaml ``proximity_sensor_volume``).
         urdf_path, yaml_path: Path of the sources.
         head_link: "head".
         link_names: links along the chain after the root, ("carriage", "link1".."link6", "head").
@@ -469,6 +471,8 @@ class RobotModel:
         pv = cfg["pocket_sensor_volume"]
         self.pocket_volume: tuple[np.ndarray, np.ndarray] = (_frozen(pv["min"]),
                                                              _frozen(pv["max"]))
+        sv = cfg["proximity_sensor_volume"]
+        self.proximity_volume: tuple[np.ndarray, np.ndarray] = (_frozen(sv["min"]), _frozen(sv["max"]))
         self._ws_cfg = dict(cfg["workspace"])
 
         self._steps = _compile(list(self.chain))
@@ -673,15 +677,16 @@ class RobotModel:
         )
 
     def in_pocket(self, ball_pos: np.ndarray, head_pos: np.ndarray,
-                  head_rot: np.ndarray) -> bool | np.ndarray:
-        """Is the ball centre inside the pocket sensor volume?
+                  head_rot: np.ndarray, volume: tuple[np.ndarray, np.ndarray] | None = None) -> bool | np.ndarray:
+        """Is the ball centre inside the pocket sensor volume (or another head-frame box)?
 
-        ball_pos (3,) or (N, 3) m world; head_pos (3,), head_rot (3, 3) from :meth:`fk`.
+        ball_pos (3,) or (N, 3) m world; head_pos (3,), head_rot (3, 3) from :meth:`fk`;
+        volume (min (3,), max (3,)) head-frame box, default :attr:`pocket_volume`.
         Returns bool for a single point, (N,) bool array for N points.
         """
         b = np.asarray(ball_pos, dtype=float)
         local = (b - np.asarray(head_pos, dtype=float)) @ np.asarray(head_rot, dtype=float)
-        lo, hi = self.pocket_volume
+        lo, hi = self.pocket_volume if volume is None else volume
         inside = np.all((local >= lo) & (local <= hi), axis=-1)
         return bool(inside) if inside.ndim == 0 else inside
 

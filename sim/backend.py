@@ -42,9 +42,13 @@ from harness.protocols import (
 )
 from harness.robot import load_robot
 from harness.throws import trial_rng
+from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
+from sim.servo import ActuatorConfig, Servo, ServoLimits
 
 STREAM_WORLD = 101  # trial_rng stream ids of the simulator's own randomness
 STREAM_PERCEPTION = 102
+STREAM_JOINT_SENSOR = 103
+STREAM_PROXIMITY = 104
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,11 @@ class SimConfig:
     solver_iterations: int = 30  # Bullet's constraint solver iterations per step
     drag_scale: float = 1.0  # multiplies the aerodynamic force (sim_shifted changes it)
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    # actuator.model="servo" replaces the PD motors (and with them pd_delay_s, position_gain,
+    # velocity_gain, torque_scale, which then have no effect) by sim.servo's model
+    actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
+    joint_sensor: JointSensorConfig = field(default_factory=JointSensorConfig)  # sim.sensors
+    proximity: ProximityConfig = field(default_factory=ProximityConfig)  # sim.sensors
 
     def __post_init__(self) -> None:
         self.validate()
@@ -124,6 +133,12 @@ class PyBulletBackend:
         self._q_hi = [float(x) for x in self.robot.q_max]
         self._kp = [cfg.position_gain] * 7
         self._kd = [cfg.velocity_gain] * 7
+        act = cfg.actuator
+        self.servo: Servo | None = None
+        if act.model == "servo":
+            self.servo = Servo(act, ServoLimits.from_robot(self.robot, act.acceleration_limit_scale, act.jerk_limit_scale))
+        self.joint_sensor = JointSensor(cfg.joint_sensor) if cfg.joint_sensor.model == "encoder" else None
+        self.proximity_sensor = ProximitySensor(cfg.proximity) if cfg.proximity.model == "sensor" else None
         self._throw: ThrowSpec | None = None
         self._ball_id = -1
         self._robot_id = -1
@@ -208,19 +223,34 @@ class PyBulletBackend:
         self._active_command: Command | None = None
         self.perception.reset(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_PERCEPTION))
         self._cams = self.perception.camera_positions()
-        self._apply_motor_targets()
+        if self.servo is None:
+            self._apply_motor_targets()
+        else:
+            self._prepare_kinematic_arm()
+            self.servo.reset(q0, 0.0)
+        if self.joint_sensor is not None:
+            self.joint_sensor.reset(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_JOINT_SENSOR), q0, 0.0)
+        if self.proximity_sensor is not None:
+            self.proximity_sensor.reset(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_PROXIMITY))
         self._frames = [0.0] if self.perception.frame_times(-1e-9, 0.0).size else []
         self._capture_due()
+        self._sample_sensors()
         self._truth = None
         return self._observe()
 
     def step(self, command: Command, compute_time_s: float = 0.0) -> Observation:
         """One control period. ``command`` takes effect ``compute_time_s`` (rounded *up* to the
         physics step) after the period starts, plus ``pd_delay_s``; passing the command that is
-        already active (the same object) keeps it running unchanged."""
-        switch = int(math.ceil(min(max(compute_time_s, 0.0), CONTROL_PERIOD_S) / self.dt - 1e-9))
+        already active (the same object) keeps it running unchanged. With the servo actuator the
+        command is issued at exactly ``compute_time_s`` into the period (not rounded to the
+        physics step) and takes effect after the servo's dead time, on the servo's own tick."""
+        compute = min(max(compute_time_s, 0.0), CONTROL_PERIOD_S)
+        switch = int(math.ceil(compute / self.dt - 1e-9))
         if command is self._active_command:
             switch = self.substeps + 1  # nothing new to queue
+        elif self.servo is not None:
+            self.servo.issue(self.t + compute, command.q, command.qd)
+            switch = self.substeps + 1  # the servo has it: nothing for the PD queue
         self._frames = list(self.perception.frame_times(self.t, self.t + CONTROL_PERIOD_S + 1e-12))
         for i in range(self.substeps):
             if i == switch:
@@ -241,8 +271,30 @@ class PyBulletBackend:
 
     def diagnostics(self) -> dict:
         """Per-trial facts for the record's ``extra`` column: perception counters, pocket
-        restitution drawn for this trial."""
-        return {"pocket_restitution": self.pocket_restitution, "perception": dataclasses.asdict(self.perception.stats())}
+        restitution drawn for this trial, and the timing applied (``timing``: actuator, joint
+        feedback, proximity sensor, perception latency)."""
+        return {"pocket_restitution": self.pocket_restitution, "perception": dataclasses.asdict(self.perception.stats()),
+                "timing": self._timing_facts()}
+
+    def _timing_facts(self) -> dict:
+        cfg = self.cfg
+        act = cfg.actuator
+        if self.servo is not None:
+            actuator = {"model": "servo", "dead_time_s": act.dead_time_s, "bandwidth_hz": act.bandwidth_hz,
+                        "tick_hz": act.tick_hz, **dataclasses.asdict(self.servo.counts())}
+        else:
+            actuator = {"model": "pd", "dead_time_s": cfg.pd_delay_s}
+        joints = {"model": cfg.joint_sensor.model}
+        if self.joint_sensor is not None:
+            joints.update(latency_s=cfg.joint_sensor.latency_s, period_s=cfg.joint_sensor.period_s,
+                          phase_s=self.joint_sensor.phase_s, samples=self.joint_sensor.counts().samples)
+        proximity = {"model": cfg.proximity.model}
+        if self.proximity_sensor is not None:
+            proximity.update(latency_s=cfg.proximity.latency_s, rate_hz=cfg.proximity.rate_hz,
+                             **dataclasses.asdict(self.proximity_sensor.counts()))
+        perception_latency = 0.0 if cfg.perception.perfect else cfg.perception.latency_s
+        return {"actuator": actuator, "joint_sensor": joints, "proximity": proximity,
+                "perception_latency_s": perception_latency, "physics_rate_hz": self.physics_rate_hz}
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
@@ -274,10 +326,13 @@ class PyBulletBackend:
 
     def _physics_step(self) -> None:
         c = self.client
-        while self._pending and self._pending[0][0] <= self.t + 1e-12:
-            eff, cmd = self._pending.pop(0)
-            self._set_command(cmd.q, cmd.qd, eff)
-        self._apply_motor_targets()
+        if self.servo is None:
+            while self._pending and self._pending[0][0] <= self.t + 1e-12:
+                eff, cmd = self._pending.pop(0)
+                self._set_command(cmd.q, cmd.qd, eff)
+            self._apply_motor_targets()
+        else:
+            self._drive_joints()
         v, w = p.getBaseVelocity(self._ball_id, physicsClientId=c)
         fx, fy, fz = aero_force_point(v, w, self.ball_params)
         k = self.cfg.drag_scale
@@ -288,6 +343,57 @@ class PyBulletBackend:
         self.t = self._step_index * self.dt
         if self._frames and self._frames[0] <= self.t + 1e-12:
             self._capture_due()
+        self._sample_sensors()
+
+    # -- servo actuator and modelled sensors (sim.servo, sim.sensors) -----------------------------
+    def _prepare_kinematic_arm(self) -> None:
+        """Servo mode: the joints are written each physics step (:meth:`_drive_joints`), so the
+        default velocity motors are switched off (VELOCITY_CONTROL, force 0; left on, they would
+        brake the written velocity within each step). The link masses are scaled by
+        ``actuator.contact_mass_scale`` so that an impact meets the near-rigid arm a geared
+        robot is (reflected rotor inertia), not the bare URDF links: the scale only changes how
+        contacts share an impulse, since the joint state is overwritten every step."""
+        c, body = self.client, self._robot_id
+        p.setJointMotorControlArray(body, self._joints, p.VELOCITY_CONTROL, forces=[0.0] * len(self._joints),
+                                    physicsClientId=c)
+        scale = self.cfg.actuator.contact_mass_scale
+        if scale != 1.0:
+            for j in range(-1, p.getNumJoints(body, physicsClientId=c)):
+                info = p.getDynamicsInfo(body, j, physicsClientId=c)
+                mass, inertia = info[0], info[2]
+                if mass > 0.0:
+                    p.changeDynamics(body, j, mass=mass * scale, localInertiaDiagonal=[x * scale for x in inertia],
+                                     physicsClientId=c)
+
+    def _drive_joints(self) -> None:
+        """Servo mode: the servo's joint state at this physics step, written into PyBullet."""
+        self.servo.advance(self.t)
+        state = self.servo.state_at(self.t)
+        p.resetJointStatesMultiDof(self._robot_id, self._joints, [[x] for x in state.q], [[x] for x in state.qd],
+                                   physicsClientId=self.client)
+
+    def _sample_sensors(self) -> None:
+        """Joint feedback and proximity samples due by now (true state at their sample time:
+        exact for the servo, the current physics step's otherwise)."""
+        js = self.joint_sensor
+        if js is not None and js.next_due <= self.t + 1e-12:
+            while js.next_due <= self.t + 1e-12:
+                if self.servo is not None:
+                    t_sample = max(js.next_due, 0.0)
+                    self.servo.advance(t_sample)
+                    s = self.servo.state_at(t_sample)
+                    js.sample(np.array(s.q), np.array(s.qd))
+                else:
+                    q, qd = self._joint_state()
+                    js.sample(q, qd)
+        ps = self.proximity_sensor
+        if ps is not None and ps.next_due <= self.t + 1e-12:
+            pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=self.client)
+            q, _ = self._joint_state()
+            head_pos, head_rot = self.robot.fk(q)
+            inside = bool(self.robot.in_pocket(np.asarray(pos), head_pos, head_rot, self.robot.proximity_volume))
+            while ps.next_due <= self.t + 1e-12:
+                ps.sample(inside)
 
     def _capture_due(self) -> None:
         """Camera frames due by now, with the ball state extrapolated back to each frame time."""
@@ -309,15 +415,25 @@ class PyBulletBackend:
         return False
 
     def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """True joint state now: the servo's (the arm follows it exactly), else PyBullet's."""
+        if self.servo is not None:
+            self.servo.advance(self.t)
+            s = self.servo.state_at(self.t)
+            return np.array(s.q), np.array(s.qd)
         states = p.getJointStates(self._robot_id, self._joints, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
     def _observe(self) -> Observation:
         truth = self.ground_truth()
         est: BallEstimate | None = self.perception.estimate(self.t)
+        q, qd, joint_stamp = truth.q, truth.qd, self.t
+        if self.joint_sensor is not None:
+            reading = self.joint_sensor.reading(self.t)
+            q, qd, joint_stamp = reading.q, reading.qd, reading.stamp
+        proximity = truth.ball_in_pocket if self.proximity_sensor is None else self.proximity_sensor.reading(self.t)
         return Observation(
-            t=self.t, q=truth.q, qd=truth.qd, joint_stamp=self.t, ball=est,
-            proximity=truth.ball_in_pocket, fault=None,
+            t=self.t, q=q, qd=qd, joint_stamp=joint_stamp, ball=est,
+            proximity=proximity, fault=None,
         )
 
     def _compute_truth(self) -> GroundTruth:

@@ -25,3 +25,24 @@ perception:
   latency_s: 0.012          # 12 ms capture -> estimate (sim: 6 ms)
   latency_jitter_s: 0.003
   dropout_prob: 0.05
+actuator:                   # sim/servo.py; every value an assumption, see sim.yaml
+  model: pd                 # pd | servo (the lead flips the default)
+  dead_time_s: 0.060        # the middle of the 40-80 ms EGM range (sim: 40 ms)
+  bandwidth_hz: 8.0         # a slower loop than sim's 10 Hz
+  velocity_feedforward: 1.0
+  tick_hz: 1000.0
+  acceleration_limit_scale: 1.0
+  jerk_limit_scale: 1.0
+  contact_mass_scale: 100.0
+joint_sensor:               # sim/sensors.py
+  model: ideal              # ideal | encoder (the lead flips the default)
+  period_s: 0.004
+  latency_s: 0.008          # later joint data than sim's 5 ms
+  position_sigma: 2.0e-05   # twice sim's
+  velocity_sigma: 2.0e-03
+  random_phase: true
+proximity:                  # sim/sensors.py
+  model: truth              # truth | sensor (the lead flips the default)
+  rate_hz: 500.0
+  latency_s: 0.006          # sim: 4 ms
+  false_negative_prob: 0.005  # a less reliable sensor than sim's 0.1 %

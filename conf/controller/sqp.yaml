@@ -33,9 +33,13 @@ cache_dir: ""
 mode_offset_m: 0.10    # |head y - rail| pinned in the left/right multi-start solves, m
 # -- asynchronous re-planning -----------------------------------------------------------------
 async_mode: simulated  # simulated (deterministic, sim) | thread (hardware)
-latency_mode: modelled # modelled (fixed modelled_solve_s, bit-reproducible) | measured
+latency_mode: modelled # modelled (fixed modelled_solve_s, bit-reproducible) | measured | paper (drawn, replays)
 modelled_solve_s: 0.005
 plan_lookahead_s: 0.010  # measured mode: plans start this far ahead; a slower solve is late
+paper_solve_mean_s: 0.043046  # paper mode: solve times drawn from the paper's 43.0 +- 21.3 ms
+paper_solve_std_s: 0.021255
+paper_solve_min_s: 0.010  # paper mode: truncation floor of the draws, s (assumption)
+paper_lookahead_s: 0.085  # paper mode: plans start this far ahead (mean + 2 std); a slower draw is late
 replan_period_s: 0.0   # 0: re-plan at every new ball estimate
 replan_stop_s: 0.10    # no re-plans this close to t_f, s
 min_measurements: 5    # ball measurements before the first plan

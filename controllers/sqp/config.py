@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+LATENCY_MODES = ("modelled", "measured", "paper")
+
 
 @dataclass(frozen=True)
 class SQPConfig:
@@ -41,9 +43,16 @@ class SQPConfig:
     mode_offset_m: float = 0.10  # |head y - rail| pinned in the left/right multi-start solves
     # -- asynchronous re-planning -----------------------------------------------------------
     async_mode: str = "simulated"  # "simulated" (deterministic, in act) | "thread" (hardware)
-    latency_mode: str = "modelled"  # "modelled" (fixed modelled_solve_s) | "measured"
+    # planner latency: "modelled" (every solve takes modelled_solve_s), "measured" (its wall
+    # time), "paper" (drawn per solve from the paper's 43.0 +- 21.3 ms, truncated below at
+    # paper_solve_min_s, from the trial's own stream so it replays)
+    latency_mode: str = "modelled"
     modelled_solve_s: float = 0.005  # s charged to every solve in "modelled" mode
     plan_lookahead_s: float = 0.010  # s, "measured": a plan starts this far ahead; slower is late
+    paper_solve_mean_s: float = 0.043046  # s, the paper's SQP solve time (Sec. 5), "paper" mode
+    paper_solve_std_s: float = 0.021255  # s, its standard deviation (paper)
+    paper_solve_min_s: float = 0.010  # s, truncation floor (assumption: the paper gives no minimum)
+    paper_lookahead_s: float = 0.085  # s, "paper": plans start this far ahead (mean + 2 std); slower is late
     replan_period_s: float = 0.0  # s between re-plans (0: at every new ball estimate)
     replan_stop_s: float = 0.10  # s, no re-plans this close to the planned catch t_f
     min_measurements: int = 5  # ball measurements before the first plan
@@ -57,6 +66,12 @@ class SQPConfig:
 
     def __post_init__(self) -> None:
         self.validate()
+
+    @property
+    def latency_budget_s(self) -> float:
+        """s from a re-plan's observation to the plan's start (a slower solve is late)."""
+        return {"modelled": self.modelled_solve_s, "measured": self.plan_lookahead_s,
+                "paper": self.paper_lookahead_s}[self.latency_mode]
 
     def validate(self) -> None:
         def rng(field: str, lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> None:
@@ -96,12 +111,16 @@ class SQPConfig:
         rng("max_wall_s", 0.0, 10.0, lo_open=True)
         rng("mode_offset_m", 0.0, 0.5)
         choice("async_mode", ("simulated", "thread"))
-        choice("latency_mode", ("modelled", "measured"))
+        choice("latency_mode", LATENCY_MODES)
         rng("modelled_solve_s", 0.0, 1.0)
         rng("plan_lookahead_s", 0.0, 1.0)
+        rng("paper_solve_mean_s", 0.0, 1.0)
+        rng("paper_solve_std_s", 0.0, 1.0)
+        rng("paper_solve_min_s", 0.0, self.paper_solve_mean_s)
+        rng("paper_lookahead_s", 0.0, 1.0)
         rng("replan_period_s", 0.0, 1.0)
         rng("replan_stop_s", 0.0, 1.0)
-        budget = self.modelled_solve_s if self.latency_mode == "modelled" else self.plan_lookahead_s
+        budget = self.latency_budget_s
         if self.replan_stop_s < budget:
             raise ValueError(
                 f"controller.replan_stop_s ({self.replan_stop_s}) must be >= the plan latency budget ({budget}) "

@@ -6,10 +6,13 @@ cradle primitive takes over.
 
 Time and latency (the loop charges compute time; see ``harness.loop``)
     A re-plan requested at observation time ``t_obs`` gets a *latency budget* b
-    (``modelled_solve_s`` in ``latency_mode="modelled"``, ``plan_lookahead_s`` in "measured").
-    It plans from ``t0 = t_obs + b``, starting from the state the *current commanded
-    trajectory* will have at t0. Its result becomes visible at ``t_obs + s`` (s = the solve's
-    measured wall time, or s = b when modelled) and takes effect at t0. A solve with s > b is
+    (``modelled_solve_s`` in ``latency_mode="modelled"``, ``plan_lookahead_s`` in "measured",
+    ``paper_lookahead_s`` in "paper"). It plans from ``t0 = t_obs + b``, starting from the
+    state the *current commanded trajectory* will have at t0. Its result becomes visible at
+    ``t_obs + s`` (s = the solve's measured wall time; s = b when modelled; in "paper" s is drawn
+    per solve from the paper's 43.0 +- 21.3 ms, truncated below at ``paper_solve_min_s``, from
+    the trial's own stream: :meth:`SQPController.seed_trial`) and takes effect at t0. The s of
+    every solve is recorded (``ControllerStats.latencies_s``). A solve with s > b is
     *late*: discarded and counted (``status_counts["late"]``), because switching to it after t0
     would jump the command. So every switch happens at the new plan's own start, where old and
     new plans agree in (q, qd): the command is continuous (C^0 in q, C^0 in qd; the
@@ -50,6 +53,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from scipy.special import ndtr, ndtri
 
 from controllers.sqp.config import SQPConfig
 from controllers.sqp.cradle import Cradle, CradleLimits, CradleParams
@@ -80,10 +84,20 @@ class PlanOutcome:
     available_at: float  # t_obs + latency_s
 
 
+def paper_latency(u: float, mean_s: float, std_s: float, floor_s: float) -> float:
+    """A solve time (s) from the normal (mean_s, std_s) truncated below at floor_s, by inverse
+    CDF from one uniform ``u`` in [0, 1) (one variate per solve, whatever happens)."""
+    if std_s <= 0.0:
+        return max(mean_s, floor_s)
+    lo = ndtr((floor_s - mean_s) / std_s)
+    return float(max(mean_s + std_s * ndtri(lo + u * (1.0 - lo)), floor_s))
+
+
 class _Planner:
     """Runs requests; shared by the simulated and the threaded modes."""
 
-    def __init__(self, planner: CatchPlanner, predictor: Predictor, latency_mode: str, modelled_solve_s: float):
+    def __init__(self, planner: CatchPlanner, predictor: Predictor, latency_mode: str, modelled_solve_s: float,
+                 paper: tuple[float, float, float] = (0.043046, 0.021255, 0.010)):
         self.planner = planner
         # the drag predictor is sampled on its RK4 grid for the polynomial fit; a 50 ms step is
         # ample for a smooth drag-only flight (fit error ~0.1 mm is the cubic's, not RK4's) and
@@ -91,6 +105,8 @@ class _Planner:
         self.predictor = replace(predictor, max_dt=max(predictor.max_dt, 0.05)) if predictor.model == "drag" else predictor
         self.latency_mode = latency_mode
         self.modelled_solve_s = modelled_solve_s
+        self.paper = paper  # (mean, std, floor) s of the "paper" mode's draws
+        self.rng = np.random.default_rng(0)  # replaced per trial (SQPController.seed_trial)
         self.request_log: list[PlanRequest] | None = None  # set to a list to record requests
 
     def run(self, req: PlanRequest) -> PlanOutcome:
@@ -106,7 +122,12 @@ class _Planner:
         except Exception as exc:  # noqa: BLE001 - nothing may escape to the loop
             res = SolveResult(SolveStatus.EXCEPTION, None, math.nan, math.inf, 0, time.perf_counter() - t, "", message=f"{type(exc).__name__}: {exc}"[:300])
         wall = time.perf_counter() - t
-        latency = self.modelled_solve_s if self.latency_mode == "modelled" else wall
+        if self.latency_mode == "modelled":
+            latency = self.modelled_solve_s
+        elif self.latency_mode == "paper":
+            latency = paper_latency(float(self.rng.random()), *self.paper)
+        else:
+            latency = wall
         return PlanOutcome(req, res, latency, req.t_obs + latency)
 
 
@@ -207,6 +228,10 @@ class SQPController:
         latency_mode: str = "modelled",
         modelled_solve_s: float = 0.005,
         plan_lookahead_s: float = 0.010,
+        paper_solve_mean_s: float = 0.043046,
+        paper_solve_std_s: float = 0.021255,
+        paper_solve_min_s: float = 0.010,
+        paper_lookahead_s: float = 0.085,
         replan_period_s: float = 0.0,
         replan_stop_s: float = 0.10,
         min_measurements: int = 5,
@@ -223,7 +248,9 @@ class SQPController:
             q_margin=q_margin, solver=solver, qpsol=qpsol, hessian=hessian, max_iter=max_iter,
             max_iter_ls=max_iter_ls, tol=tol, feas_tol=feas_tol, max_wall_s=max_wall_s, compile=compile,
             cache_dir=cache_dir, mode_offset_m=mode_offset_m, async_mode=async_mode, latency_mode=latency_mode,
-            modelled_solve_s=modelled_solve_s, plan_lookahead_s=plan_lookahead_s, replan_period_s=replan_period_s,
+            modelled_solve_s=modelled_solve_s, plan_lookahead_s=plan_lookahead_s, paper_solve_mean_s=paper_solve_mean_s,
+            paper_solve_std_s=paper_solve_std_s, paper_solve_min_s=paper_solve_min_s, paper_lookahead_s=paper_lookahead_s,
+            replan_period_s=replan_period_s,
             replan_stop_s=replan_stop_s, min_measurements=min_measurements, min_approach_speed=min_approach_speed,
             command_lead_s=command_lead_s, cradle_t_s=cradle_t_s, cradle_k_v=cradle_k_v, cradle_k_w=cradle_k_w,
             cradle_damping=cradle_damping,
@@ -239,12 +266,13 @@ class SQPController:
         )
         sopts = SolverOptions(
             name=solver, qpsol=qpsol, hessian=hessian, max_iter=max_iter, max_iter_ls=max_iter_ls, tol=tol,
-            feas_tol=feas_tol, max_wall_s=(math.inf if latency_mode == "modelled" else max_wall_s),
+            feas_tol=feas_tol, max_wall_s=(max_wall_s if latency_mode == "measured" else math.inf),
             compile=compile, cache_dir=cache_dir,
         )
         self.planner = build_planner(robot, spec, sopts, PlannerOptions(mode_offset_m=mode_offset_m))
-        self._core = _Planner(self.planner, self.predictor, latency_mode, modelled_solve_s)
-        self._budget = modelled_solve_s if latency_mode == "modelled" else plan_lookahead_s
+        self._core = _Planner(self.planner, self.predictor, latency_mode, modelled_solve_s,
+                              (paper_solve_mean_s, paper_solve_std_s, paper_solve_min_s))
+        self._budget = cfg.latency_budget_s
         self.cradle = Cradle(
             robot,
             CradleParams(t_s=cradle_t_s, k_v=cradle_k_v, k_w=cradle_k_w, v_c=v_c, damping=cradle_damping),
@@ -268,6 +296,11 @@ class SQPController:
         self._ever_planned = False
         self._trial = getattr(self, "_trial", -1) + 1
         self.cradle.reset()
+
+    def seed_trial(self, rng: np.random.Generator) -> None:
+        """The trial's own random stream (called by the loop before ``reset``): the "paper"
+        latency mode draws its solve times from it, so a trial replays."""
+        self._core.rng = rng
 
     def reset(self, first: Observation) -> None:
         """New trial: hold the first (at-rest) measured configuration until the first plan."""
@@ -334,6 +367,7 @@ class SQPController:
     def _adopt(self, out: PlanOutcome) -> None:
         res = out.result
         self._stats.solve_times_s.append(float(res.solve_time_s))
+        self._stats.latencies_s.append(float(out.latency_s))
         self._stats.count(res.status.value)
         if not res.ok:
             return

@@ -53,6 +53,16 @@ pocket_sensor_volume:
   min: [-0.125, -0.005, -0.08]
   max: [0.125, 0.06, 0.08]
 
+# Detection volume of the modelled proximity sensor in the head (sim.sensors, and what a real
+# catch sensor is set up to see), head frame: "ball centre inside this box" = the sensor sees a
+# ball. Its own volume, not pocket_sensor_volume (the ground-truth flag): the inner part of the
+# pocket, 90 mm either side of the centre along the shaft (the frame narrows toward scoop and
+# throat), from the mouth plane (y = 0) to 100 mm behind it (room for the mesh to deflect), and
+# 60 mm either side across. Assumption (the paper only says the sensor is "close to the net").
+proximity_sensor_volume:
+  min: [-0.09, 0.0, -0.06]
+  max: [0.09, 0.10, 0.06]
+
 # Coarse catch workspace (harness.robot.Workspace), used to flag unreachable throws.
 workspace:
   # reach_max_m = (upper arm 0.270) + |A3 -> wrist centre| sqrt(0.070^2 + 0.302^2) = 0.310
