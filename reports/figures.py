@@ -20,6 +20,7 @@ is not drawn; :func:`make_figures` says why in its ``skipped`` list.
 from __future__ import annotations
 
 import math
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -60,14 +61,26 @@ def save(fig, out_dir: Path, name: str, caption: str) -> Figure:
     return Figure(name, png, svg, caption)
 
 
+# One colour per controller in every figure of every report (not by position in the data).
+CONTROLLER_COLOURS = {"sqp": "tab:blue", "bgs": "tab:orange", "hold": "tab:gray", "hybrid": "tab:green"}
+_OTHER_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+
+
+def controller_colour(controller: str) -> str:
+    """The controller's colour: fixed for the known names; any other label (a new controller,
+    ``sqp [controller.n_stages=3]``) gets one of the remaining colours by a stable hash of it."""
+    if controller in CONTROLLER_COLOURS:
+        return CONTROLLER_COLOURS[controller]
+    return _OTHER_COLOURS[zlib.crc32(controller.encode()) % len(_OTHER_COLOURS)]
+
+
 class Style:
-    """Colours per controller (stable across figures), line style per backend."""
+    """Colours per controller (the same in every figure and report), line style per backend."""
 
     def __init__(self, trials: pd.DataFrame):
         controllers = sorted(set(trials["controller"])) if len(trials) else []
         self.backends = sorted(set(trials["backend"])) if len(trials) else []
-        cmap = plt.get_cmap("tab10")
-        self.colour = {c: cmap(i % 10) for i, c in enumerate(controllers)}
+        self.colour = {c: controller_colour(str(c)) for c in controllers}
         styles = ["-", "--", ":", "-."]
         order = sorted(self.backends, key=lambda b: (b != "sim", b))
         self.line = {b: styles[i % len(styles)] for i, b in enumerate(order)}
