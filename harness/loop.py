@@ -106,6 +106,8 @@ class _TraceBuilder:
             r["ball_pos"].append(truth.ball_pos)
             r["ball_vel"].append(truth.ball_vel)
             r["in_pocket"].append(truth.ball_in_pocket)
+            r["touched_frame"].append(truth.touched_frame)
+            r["touched_net"].append(truth.touched_net)
         else:
             p, rot = self._fk(obs.q)
             r["head_pos"].append(p)
@@ -113,6 +115,8 @@ class _TraceBuilder:
             r["ball_pos"].append(np.full(3, np.nan))
             r["ball_vel"].append(np.full(3, np.nan))
             r["in_pocket"].append(obs.proximity)
+            r["touched_frame"].append(False)  # no contact truth on hardware
+            r["touched_net"].append(False)
         r["proximity"].append(obs.proximity)
         r["fault"].append(obs.fault is not None)
 

@@ -5,7 +5,17 @@ Backends never judge success; everything here is computed from what a backend re
 * caught: the ball stays in the pocket's sensor volume continuously for more than ``hold_s``
   (0.25 s, the paper's proximity-sensor criterion). ``source="truth"`` uses the simulator's
   ground truth, ``source="proximity"`` the sensor reading (what hardware has).
-* dropped: the ball entered the pocket but did not stay long enough.
+* why a reachable trial failed (:func:`failure_outcome`), from the per-tick contact flags
+  (``touched_frame``: the rigid frame; ``touched_net``: the pocket) and the in-pocket flags:
+  ``missed`` never touched the head; ``rim_hit`` touched the frame first; ``bounce_out`` entered
+  the pocket first (touched the pocket or was in the sensor volume; a tick touching both counts
+  as the pocket) and left without ever being held; ``dropped`` was held, then lost while
+  cradling. Held: in the pocket and slower than ``SETTLED_MPS`` relative to the head for
+  ``SETTLED_TICKS`` consecutive ticks (a rebound turns around in the mesh within ~30 ms, so
+  two ticks 13 ms apart never both see it slow); where the ball's velocity is unknown
+  (hardware), in the pocket continuously for ``HELD_S``. A trace without contact flags
+  (hardware, old traces) has no ``rim_hit``. ``fault`` (the backend reported one) outranks all
+  of these; the loop adds ``solver_fail``.
 * catch_side: the side of the arm's base on which the head is at the catch, i.e. the sign of the
   head's lateral offset from the rail carriage, ``head_y - q_rail`` (+ = robot's left); "" when
   that offset is under 1 cm (no side).
@@ -23,6 +33,12 @@ from harness.protocols import EpisodeTrace, Outcome
 
 CLOSE_DISTANCE_M = 0.20  # the paper's "within 20 cm of the net"
 HOLD_S = 0.25  # the paper's proximity-sensor hold time
+# Held in the pocket (a later loss is a drop, not a bounce-out): resting relative to the head
+SETTLED_MPS = 0.3  # m/s, relative ball speed
+SETTLED_TICKS = 3  # consecutive ticks (27 ms at 75 Hz)
+# ... or, without ball velocity (hardware), this long in the pocket continuously: longer than
+# a rebound's stay in the sensor volume at impact speeds >= 2 m/s (benchmarks/net_response.py)
+HELD_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -78,6 +94,40 @@ def detect_catch(trace: EpisodeTrace, hold_s: float = HOLD_S, source: str = "tru
     if start < 0:
         return CatchResult(False, bool(flags.any()), float("nan"), -1)
     return CatchResult(True, True, float(trace.t[start]), start)
+
+
+def first_index(flags: np.ndarray | None) -> int:
+    """Index of the first True in ``flags`` (None or none True: -1)."""
+    if flags is None:
+        return -1
+    idx = np.flatnonzero(np.asarray(flags, dtype=bool))
+    return int(idx[0]) if idx.size else -1
+
+
+def failure_outcome(trace: EpisodeTrace, source: str = "truth") -> Outcome:
+    """Why a trial that was not caught failed: MISSED, RIM_HIT, BOUNCE_OUT or DROPPED (see the
+    module docstring)."""
+    flags = np.asarray(trace.in_pocket if source == "truth" else trace.proximity, dtype=bool)
+    i_frame = first_index(trace.touched_frame)
+    enters = [i for i in (first_index(trace.touched_net), first_index(flags)) if i >= 0]
+    i_enter = min(enters) if enters else -1
+    if i_frame < 0 and i_enter < 0:
+        return Outcome.MISSED
+    if i_frame >= 0 and (i_enter < 0 or i_frame < i_enter):
+        return Outcome.RIM_HIT
+    return Outcome.DROPPED if was_held(trace, flags) else Outcome.BOUNCE_OUT
+
+
+def was_held(trace: EpisodeTrace, in_pocket: np.ndarray) -> bool:
+    """Did the ball rest in the pocket at some point (see the module docstring)?"""
+    if len(trace.t) < 2:
+        return False
+    if np.isfinite(trace.ball_vel).all():
+        head_vel = np.gradient(trace.head_pos, trace.t, axis=0)
+        slow = np.linalg.norm(trace.ball_vel - head_vel, axis=1) < SETTLED_MPS
+        return longest_run_start(in_pocket & slow, SETTLED_TICKS) >= 0
+    dt = float(np.median(np.diff(trace.t)))
+    return longest_run_start(in_pocket, int(np.ceil(HELD_S / dt - 1e-9)) + 1) >= 0
 
 
 def head_ball_distance(trace: EpisodeTrace) -> np.ndarray:
@@ -147,10 +197,8 @@ def trial_metrics(
         outcome = Outcome.FAULT
     elif catch.caught:
         outcome = Outcome.CAUGHT
-    elif catch.entered:
-        outcome = Outcome.DROPPED
     else:
-        outcome = Outcome.MISSED
+        outcome = failure_outcome(trace, source)
     side = ""
     if catch.caught:
         lateral = trace.head_pos[catch.catch_index, 1] - trace.q[catch.catch_index, 0]

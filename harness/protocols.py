@@ -32,8 +32,10 @@ class Outcome(str, enum.Enum):
     """How a trial ended. ``str`` values are what the records store."""
 
     CAUGHT = "caught"  # ball stayed in the pocket's sensor volume > 0.25 s
-    DROPPED = "dropped"  # ball entered the pocket but left it before 0.25 s
-    MISSED = "missed"  # ball never entered the pocket
+    MISSED = "missed"  # ball never touched the head (frame or pocket)
+    RIM_HIT = "rim_hit"  # first touched the frame (scoop, sidewall, throat) and was not caught
+    BOUNCE_OUT = "bounce_out"  # first touched the pocket and left it without being held
+    DROPPED = "dropped"  # held in the pocket, then lost while cradling
     UNREACHABLE = "unreachable"  # the throw never enters the robot's reach (from the ledger)
     SOLVER_FAIL = "solver_fail"  # the controller never produced a valid plan
     FAULT = "fault"  # the backend reported a fault (hardware limits, e-stop, crash)
@@ -108,6 +110,8 @@ class GroundTruth:
     qd: np.ndarray  # (7,)
     ball_in_pocket: bool  # ball centre inside the pocket's sensor volume
     ball_on_floor: bool
+    touched_frame: bool = False  # the ball touched the head's rigid frame since the last tick
+    touched_net: bool = False  # the ball touched the pocket (mesh) since the last tick
 
 
 @dataclass(frozen=True)
@@ -129,6 +133,10 @@ class EpisodeTrace:
     in_pocket: np.ndarray  # (T,) bool, ball centre in the pocket sensor volume (truth)
     proximity: np.ndarray  # (T,) bool, the proximity sensor's reading
     fault: np.ndarray  # (T,) bool, backend fault flag
+    # (T,) bool, truth: the ball touched the head's frame / the pocket during the tick ending at
+    # t[i]; False where the backend cannot tell (hardware), None in traces saved before them
+    touched_frame: np.ndarray | None = None
+    touched_net: np.ndarray | None = None
 
 
 class ControllerStatus(str, enum.Enum):

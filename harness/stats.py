@@ -12,8 +12,11 @@ Conventions (the ones a reader of the tables must know):
   ``split="unreachable"`` row whose ``n`` is that count and whose ``caught``/``rate``/CI cells are
   blank (NA). A row, not ``DataFrame.attrs``: rows survive ``concat``/``groupby``/Parquet, attrs
   do not, and the count then appears in every per-job block of :func:`sweep_table`.
-* Every other outcome (dropped, missed, solver_fail, fault) is a reachable trial that was not
-  caught: it counts in ``n`` and not in ``caught``.
+* Every other outcome (missed, rim_hit, bounce_out, dropped, solver_fail, fault: the failure
+  taxonomy of :mod:`harness.metrics`) is a reachable trial that was not caught: it counts in
+  ``n`` and not in ``caught``, and in its own column (``OUTCOME_COLUMNS``) of the ``all`` and
+  ``throw_side=*`` rows (counts; ``caught`` plus these columns is ``n``). The ``catch_side=*``
+  and ``unreachable`` rows leave those columns blank (NA).
 * ``throw_side=*`` rows are catch *rates*: n = reachable throws to that side, k = caught.
 * ``catch_side=*`` rows are the **distribution of catches over the two catch poses** (the paper's
   Figure 3, right): n = all catches, k = catches made with that pose, so ``rate`` is the share of
@@ -37,6 +40,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats as _st
 
+from harness.protocols import Outcome
+
 __all__ = [
     "PairedComparison",
     "UnpairedComparison",
@@ -50,9 +55,12 @@ __all__ = [
     "mcnemar_table",
     "format_markdown",
     "SUMMARY_COLUMNS",
+    "OUTCOME_COLUMNS",
 ]
 
 SUMMARY_COLUMNS = ("split", "n", "caught", "rate", "ci_low", "ci_high")
+# failure kinds counted per split: every outcome of a reachable trial other than caught
+OUTCOME_COLUMNS = tuple(o.value for o in Outcome if o not in (Outcome.CAUGHT, Outcome.UNREACHABLE))
 UNREACHABLE_SPLIT = "unreachable"
 _SIDES = ("left", "right")
 
@@ -257,23 +265,29 @@ def summary_table(df: pd.DataFrame) -> pd.DataFrame:
     that side); ``catch_side=left|right`` (n = all catches, k = catches with that pose: the
     left/right distribution of catches, Figure 3 right); ``unreachable`` (n = count of
     unreachable throws, other cells NA). Unreachable throws are excluded from every other row.
-    Columns: split, n, caught, rate, ci_low, ci_high. See the module docstring.
+    Columns: split, n, caught, rate, ci_low, ci_high, then the failure counts ``OUTCOME_COLUMNS``.
+    See the module docstring.
     """
     _require(df, ("caught", "outcome", "throw_side", "catch_side"))
     unreachable = _unreachable(df)
     caught = _caught(df)[~unreachable]
     throw_side = df["throw_side"].fillna("").astype(str).to_numpy()[~unreachable]
     catch_side = df["catch_side"].fillna("").astype(str).to_numpy()[~unreachable]
+    outcome = df["outcome"].astype(str).to_numpy()[~unreachable]
 
-    rows = [_row("all", int(caught.sum()), int(caught.size))]
+    def failures(sel: np.ndarray) -> dict:
+        return {kind: int(np.sum(sel & ~caught & (outcome == kind))) for kind in OUTCOME_COLUMNS}
+
+    rows = [{**_row("all", int(caught.sum()), int(caught.size)), **failures(np.ones(caught.size, bool))}]
     for side in _SIDES:
         sel = throw_side == side
-        rows.append(_row(f"throw_side={side}", int(caught[sel].sum()), int(sel.sum())))
+        rows.append({**_row(f"throw_side={side}", int(caught[sel].sum()), int(sel.sum())), **failures(sel)})
     n_catches = int(caught.sum())
     for side in _SIDES:
         rows.append(_row(f"catch_side={side}", int(np.sum(caught & (catch_side == side))), n_catches))
-    table = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
-    table["caught"] = table["caught"].astype("Int64")
+    table = pd.DataFrame(rows, columns=[*SUMMARY_COLUMNS, *OUTCOME_COLUMNS])
+    for col in ("caught", *OUTCOME_COLUMNS):
+        table[col] = table[col].astype("Int64")
     unreach = pd.DataFrame(
         {
             "split": [UNREACHABLE_SPLIT],
@@ -282,6 +296,7 @@ def summary_table(df: pd.DataFrame) -> pd.DataFrame:
             "rate": [math.nan],
             "ci_low": [math.nan],
             "ci_high": [math.nan],
+            **{c: pd.array([pd.NA], dtype="Int64") for c in OUTCOME_COLUMNS},
         }
     )
     return pd.concat([table, unreach], ignore_index=True)
@@ -300,7 +315,7 @@ def sweep_table(
             block.insert(by.index(name), name, value)
         blocks.append(block)
     if not blocks:
-        return pd.DataFrame(columns=[*by, *SUMMARY_COLUMNS])
+        return pd.DataFrame(columns=[*by, *SUMMARY_COLUMNS, *OUTCOME_COLUMNS])
     return pd.concat(blocks, ignore_index=True)
 
 

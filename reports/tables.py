@@ -11,6 +11,7 @@ Tables
                     rate, ci_low, ci_high (:func:`harness.stats.sweep_table` per cell)
     catch_matrix    controller (× backend) by condition: catch rate, CP 95% CI and n
     sides           per cell: rate by throw side, share of catches by catch pose
+    outcomes        per cell: how the reachable trials ended, caught and every failure kind
     paired          exact McNemar on throws shared by two controllers (same backend, thrower,
                     condition, (seed, trial)); Holm across conditions per controller pair
     unpaired        Fisher (or Barnard) exact, where two samples share no throws: two
@@ -30,7 +31,7 @@ import pandas as pd
 
 from harness.protocols import CONTROL_PERIOD_S
 from harness.records import atomic_write_text
-from harness.stats import format_markdown, holm, mcnemar_table, sweep_table, unpaired_test
+from harness.stats import OUTCOME_COLUMNS, format_markdown, holm, mcnemar_table, sweep_table, unpaired_test
 from reports.load import Incomplete, ordered_conditions
 
 BUDGET_MS = 1000.0 * CONTROL_PERIOD_S  # 13.33 ms at 75 Hz
@@ -59,7 +60,7 @@ def catch_rate_table(trials: pd.DataFrame) -> pd.DataFrame:
     table = sweep_table(trials, by=["backend", "controller", "condition"])
     table = table.merge(_condition_meta(trials), on="condition", how="left")
     cols = ["backend", "controller", "condition", "thrower", "yaw_cmd_deg",
-            "split", "n", "caught", "rate", "ci_low", "ci_high"]  # fmt: skip
+            "split", "n", "caught", "rate", "ci_low", "ci_high", *OUTCOME_COLUMNS]  # fmt: skip
     table = table[cols]
     split_rank = {s: i for i, s in enumerate(table["split"].drop_duplicates())}
     table["_s"] = table["split"].map(split_rank)
@@ -107,6 +108,20 @@ def sides_table(catch: pd.DataFrame) -> pd.DataFrame:
         row["unreachable"] = int(by["unreachable"]["n"]) if "unreachable" in by else 0
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def outcome_table(catch: pd.DataFrame) -> pd.DataFrame:
+    """Per cell (the ``split == "all"`` rows): n reachable trials, then caught and each failure
+    kind of the taxonomy (harness.metrics) as 'count (share of n)'."""
+    rows = []
+    for _, r in catch.loc[catch["split"] == "all"].iterrows():
+        n = int(r["n"])
+        row = {"backend": r["backend"], "controller": r["controller"], "condition": r["condition"], "n": n}
+        for kind in ("caught", *OUTCOME_COLUMNS):
+            k = int(r[kind])
+            row[kind] = f"{k} ({100.0 * k / n:.1f}%)" if n else DASH
+        rows.append(row)
+    return pd.DataFrame(rows, columns=["backend", "controller", "condition", "n", "caught", *OUTCOME_COLUMNS])
 
 
 def paired_comparisons(trials: pd.DataFrame) -> pd.DataFrame:

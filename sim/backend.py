@@ -5,9 +5,12 @@ Physics runs at ``physics_rate_hz`` (a whole multiple of the 75 Hz control rate)
 URDF's effort (torque) limits; between ticks the position target is extrapolated along the
 commanded velocity (first-order hold), as a (q, qd) command means. The ball feels gravity
 (PyBullet), and drag + Magnus from :func:`harness.ball.aero_force` applied every physics step
-with ``applyExternalForce`` (PyBullet's own damping is off). Contact is rigid; the pocket's
-restitution is sampled per trial from ``[pocket_restitution_min, pocket_restitution_max]`` with
-the trial's own random stream, so every controller faces the same world.
+with ``applyExternalForce`` (PyBullet's own damping is off). The pocket is ``net.model``
+(:mod:`sim.net`): ``rigid``, a rigid bucket whose restitution is sampled per trial from
+``[pocket_restitution_min, pocket_restitution_max]`` with the trial's own random stream, so
+every controller faces the same world; or ``mesh``, a compliant mesh (forces computed by
+:class:`sim.net.PocketPhysics` around each ``stepSimulation``) on the head's rigid frame. Either
+way the ground truth says per tick whether the ball touched the frame or the pocket.
 
 PyBullet has no joint armature, so a URDF arm lacks the reflected rotor inertia that makes a
 geared robot (gear ratios ~100:1) nearly rigid against an impact: with the URDF's torque limits
@@ -43,6 +46,7 @@ from harness.protocols import (
 from harness.robot import load_robot
 from harness.throws import trial_rng
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
+from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
 from sim.servo import ActuatorConfig, Servo, ServoLimits
 
 STREAM_WORLD = 101  # trial_rng stream ids of the simulator's own randomness
@@ -75,6 +79,9 @@ class SimConfig:
     actuator: ActuatorConfig = field(default_factory=ActuatorConfig)
     joint_sensor: JointSensorConfig = field(default_factory=JointSensorConfig)  # sim.sensors
     proximity: ProximityConfig = field(default_factory=ProximityConfig)  # sim.sensors
+    # net.model="mesh": the compliant pocket on the rigid frame (sim.net), in place of the rigid
+    # bucket (and pocket_restitution_min/max, pocket_friction, which then have no effect)
+    net: NetConfig = field(default_factory=NetConfig)
 
     def __post_init__(self) -> None:
         self.validate()
@@ -139,6 +146,10 @@ class PyBulletBackend:
             self.servo = Servo(act, ServoLimits.from_robot(self.robot, act.acceleration_limit_scale, act.jerk_limit_scale))
         self.joint_sensor = JointSensor(cfg.joint_sensor) if cfg.joint_sensor.model == "encoder" else None
         self.proximity_sensor = ProximitySensor(cfg.proximity) if cfg.proximity.model == "sensor" else None
+        self.pocket = PocketPhysics(
+            cfg.net, load_pocket_geometry(self.robot.urdf_path, self.robot.yaml_path),
+            self.ball_params.mass_kg, self.ball_params.radius_m, self.dt, self.substeps,
+        )
         self._throw: ThrowSpec | None = None
         self._ball_id = -1
         self._robot_id = -1
@@ -198,6 +209,7 @@ class PyBulletBackend:
             lateralFriction=0.8, rollingFriction=self.cfg.rolling_friction,
             spinningFriction=self.cfg.rolling_friction, physicsClientId=c,
         )
+        self.pocket.attach(c, self._robot_id, self._ball_id, self._head, link_names[self.pocket.geom.frame_link])
 
     # -- Backend protocol ----------------------------------------------------------------------
     def home(self) -> np.ndarray:
@@ -273,8 +285,10 @@ class PyBulletBackend:
         """Per-trial facts for the record's ``extra`` column: perception counters, pocket
         restitution drawn for this trial, and the timing applied (``timing``: actuator, joint
         feedback, proximity sensor, perception latency)."""
-        return {"pocket_restitution": self.pocket_restitution, "perception": dataclasses.asdict(self.perception.stats()),
-                "timing": self._timing_facts()}
+        rigid = not self.pocket.mesh  # the drawn bucket restitution means nothing to the mesh
+        return {"pocket_restitution": self.pocket_restitution if rigid else None,
+                "perception": dataclasses.asdict(self.perception.stats()),
+                "timing": self._timing_facts(), "net": self.pocket.diagnostics()}
 
     def _timing_facts(self) -> dict:
         cfg = self.cfg
@@ -338,7 +352,9 @@ class PyBulletBackend:
         k = self.cfg.drag_scale
         pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
         p.applyExternalForce(self._ball_id, -1, (k * fx, k * fy, k * fz), pos, p.WORLD_FRAME, physicsClientId=c)
+        self.pocket.before_step(pos, v, w, (k * fx, k * fy, k * fz))
         p.stepSimulation(physicsClientId=c)
+        self.pocket.after_step()
         self._step_index += 1
         self.t = self._step_index * self.dt
         if self._frames and self._frames[0] <= self.t + 1e-12:
@@ -447,8 +463,10 @@ class PyBulletBackend:
         head_pos, head_rot = self.robot.fk(q)
         ball_pos = np.asarray(pos)
         in_pocket = bool(self.robot.in_pocket(ball_pos, head_pos, head_rot))
+        touched = self.pocket.take_contacts()
         return GroundTruth(
             t=self.t, ball_pos=ball_pos, ball_vel=np.asarray(v), head_pos=head_pos,
             head_rot=head_rot, q=q, qd=qd, ball_in_pocket=in_pocket,
             ball_on_floor=bool(ball_pos[2] <= self.ball_params.radius_m + 0.01),
+            touched_frame=touched.frame, touched_net=touched.net,
         )

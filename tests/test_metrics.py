@@ -50,11 +50,11 @@ def test_catch_side_is_head_offset_from_carriage(head_y, rail, side):
     assert m.outcome == Outcome.CAUGHT and m.catch_side == side
 
 
-def test_outcomes_missed_dropped_fault():
+def test_outcomes_missed_bounce_out_fault():
     assert trial_metrics(make_trace(), **LIM).outcome == Outcome.MISSED
     flags = np.zeros(60, bool)
-    flags[20:25] = True
-    assert trial_metrics(make_trace(in_pocket=flags), **LIM).outcome == Outcome.DROPPED
+    flags[20:25] = True  # in and out at 4 m/s: never held (tests/test_taxonomy.py has the rest)
+    assert trial_metrics(make_trace(in_pocket=flags), **LIM).outcome == Outcome.BOUNCE_OUT
     fault = np.zeros(60, bool)
     fault[-1] = True
     assert trial_metrics(make_trace(fault=fault), **LIM).outcome == Outcome.FAULT

@@ -84,9 +84,14 @@ def test_names_and_pybullet_indices(robot, bullet):
     assert robot.head_link == "head"
     assert robot.root_link == "pedestal"
     assert pb.getBodyInfo(bullet.body, physicsClientId=bullet.cid)[0].decode() == "pedestal"
-    for i, info in enumerate(bullet.info):
+    chain = [info for info in bullet.info if info[1].decode() in robot.pybullet_index]
+    for i, info in enumerate(chain):
+        assert bullet.info[i] == info  # the chain's joints come first, in order
         assert robot.pybullet_index[info[1].decode()] == i  # joint name
         assert robot.pybullet_index[info[12].decode()] == i  # child link name
+    # beyond the chain only the lacrosse frame: a fixed child of the head (sim.net)
+    assert [(info[1].decode(), info[2], info[16]) for info in bullet.info[len(chain):]] == [
+        ("frame_mount", pb.JOINT_FIXED, robot.pybullet_index["head"])]
     assert [bullet.info[i][1].decode() for i in bullet.movable] == list(robot.joint_names)
     assert robot.pybullet_index["head"] == 7
 
@@ -135,7 +140,7 @@ def test_urdf_geometry_facts(robot):
     np.testing.assert_allclose(poses["head"][1], np.eye(3), atol=1e-12)
     # all pocket boxes >= 12 mm thick (PyBullet needs >= 10 mm at these speeds)
     text = DEFAULT_URDF.read_text()
-    head = text[text.index('<link name="head">'):]
+    head = text[text.index('<link name="head">'):text.index('<joint name="frame_mount"')]
     sizes = [tuple(map(float, s.split())) for s in re.findall(r'box size="([^"]+)"', head)]
     assert len(sizes) == 12  # 6 visual + 6 collision
     assert min(min(s) for s in sizes) >= 0.012 - 1e-12

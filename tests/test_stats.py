@@ -197,17 +197,18 @@ def test_summary_reachable_column_and_empty_bin_markdown():
     md = stats.format_markdown(t.reset_index())
     assert "nan" not in md.lower() and "<NA>" not in md
     right = next(line for line in md.splitlines() if "throw_side=right" in line)
-    assert right == "| throw_side=right | 0 | 0 | — | — |"
+    assert right == "| throw_side=right | 0 | 0 | — | — | 0 | 0 | 0 | 0 | 0 | 0 |"  # + failure counts
 
 
 def test_format_markdown_percentages():
     md = stats.format_markdown(stats.summary_table(_records()))
     lines = md.splitlines()
-    assert lines[0] == "| split | n | caught | rate | 95% CI |"
-    assert lines[1] == "| --- | --- | --- | --- | --- |"
+    failures = "missed | rim_hit | bounce_out | dropped | solver_fail | fault"  # harness.metrics taxonomy
+    assert lines[0] == f"| split | n | caught | rate | 95% CI | {failures} |"
+    assert lines[1] == "| --- | --- | --- | --- | --- |" + " --- |" * 6
     lo, hi = proportion_confint(6, 9, alpha=0.05, method="beta")
-    assert lines[2] == f"| all | 9 | 6 | 66.7% | {100 * lo:.1f}–{100 * hi:.1f}% |"
-    assert lines[-1] == "| unreachable | 2 | — | — | — |"
+    assert lines[2] == f"| all | 9 | 6 | 66.7% | {100 * lo:.1f}–{100 * hi:.1f}% | 1 | 0 | 0 | 1 | 1 | 0 |"
+    assert lines[-1] == "| unreachable | 2 | — | — | — |" + " — |" * 6
 
 
 def test_sweep_table_blocks():

@@ -46,3 +46,23 @@ proximity:                  # sim/sensors.py
   rate_hz: 500.0
   latency_s: 0.006          # sim: 4 ms
   false_negative_prob: 0.005  # a less reliable sensor than sim's 0.1 %
+net:
+  # The pocket (sim/net.py). rigid: the dead bucket above (pocket_restitution_*, pocket_friction);
+  # mesh: a compliant mesh on the rigid frame (harness/assets/robot.urdf link lacrosse_frame;
+  # opening, tie line and 65 mm rest depth from robot.urdf/robot.yaml). No published figure for
+  # a mesh pocket's response exists (parameters.md): every mesh value below is an ASSUMPTION,
+  # chosen before any catch rate was measured.
+  # Same material as sim.yaml until the calibration of issue 9 sets sim_shifted's own.
+  model: rigid                    # rigid | mesh (the lead flips the default)
+  stiffness_n_per_m: 2000.0       # at the pocket centre: a 5.5 m/s ball sinks ~26 mm ("a stroke of a few cm", parameters.md)
+  stiffening_per_m2: 625.0        # k delta (1 + s delta^2): stiffness doubles at 40 mm as the strings straighten
+  damping_n_s_per_m: 3.0          # linear normal damping (zeta 0.09 at the centre): the low-speed limit of restitution
+  hunt_crossley_n_s_per_m2: 1000.0  # lam delta rate: a dead nylon pocket, ~0.3 restitution at 5.5 m/s (static head)
+  edge_stiffness_max_ratio: 20.0  # cap of the string-tension stiffness rise toward the tie line
+  friction: 0.6                   # rubber ball on nylon mesh (assumption; rubber on textiles ~0.5-0.8)
+  slip_damping_n_s_per_m: 30.0    # regularisation of sticking: slip time constant ~1.4 ms (numerical)
+  rolling_resistance: 0.1         # ~ sqrt(sinkage / diameter) for a ball sunk ~0.7 mm in a soft bed (assumption)
+  spin_damping_n_m_s: 0.01        # regularisation of the rolling resistance, time constant ~6 ms (numerical)
+  frame_restitution: 0.7          # moulded nylon frame: a bit below the ball's 0.77-0.84 on concrete (assumption)
+  frame_friction: 0.5             # rubber on smooth moulded plastic (assumption)
+  substep_hz: 4800.0              # internal rate of the mesh contact: restitution within 0.6 % at 600 / 1200 / 2400 Hz

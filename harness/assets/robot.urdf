@@ -16,6 +16,9 @@
       the sim drives joints kinematically, so link masses only matter to a torque-driven sim).
     * Lacrosse head: ASSUMPTION from men's head dimensions: 250 x 160 mm floor, 60 mm deep
       pocket, 12 mm thick walls, 0.35 kg spread uniformly over the boxes (density 272 kg/m^3).
+      Two collision sets, one per pocket model (backend.net.model, sim/net.py): link `head`
+      holds the rigid bucket (floor + 72 mm walls, model `rigid`); link `lacrosse_frame` the
+      frame alone (scoop, sidewalls, throat, shaft stub) around the compliant mesh (model `mesh`).
 
   Frames: world z up; the rail runs along world y; the robot faces +x at q = 0.
   At q = 0 the upper arm is vertical and the forearm/flange point along +x.
@@ -25,7 +28,8 @@
   Pocket (head frame): floor inner face at y = +0.06, rim (mouth) at y = 0.
 
   PyBullet (fixed base, no URDF_MERGE_FIXED_LINKS): joint/link index == order below:
-    0 rail/carriage, 1 a1/link1, ..., 6 a6/link6, 7 head (fixed). Base = pedestal (index -1).
+    0 rail/carriage, 1 a1/link1, ..., 6 a6/link6, 7 head (fixed), 8 lacrosse_frame (fixed,
+    child of head, off the kinematic chain). Base = pedestal (index -1).
 -->
 <robot name="irb120t_rail_lacrosse">
 
@@ -315,6 +319,58 @@
       <geometry><box size="0.25 0.072 0.012"/></geometry>
     </collision>
     <collision>
+      <origin xyz="-0.1685 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.063 0.03 0.03"/></geometry>
+    </collision>
+  </link>
+
+  <!--
+    The lacrosse head's rigid frame, for the compliant-mesh pocket (backend.net.model=mesh,
+    sim/net.py): the moulded frame only, no floor: the pocket is a mesh whose forces sim/net.py
+    computes, tied along the frame's lower edge (y = 0.040) and hanging to robot.yaml's
+    pocket_mesh.depth_m. Head frame coordinates, 12 mm boxes (PyBullet needs >= 10 mm):
+      scoop           x [ 0.125, 0.137]  y [0, 0.040]  z [-0.092, 0.092]
+      throat          x [-0.137,-0.125]  y [0, 0.040]  z [-0.092, 0.092]   (ball stop)
+      sidewall_left   x [-0.125, 0.125]  y [0, 0.040]  z [ 0.080, 0.092]   (head +z)
+      sidewall_right  x [-0.125, 0.125]  y [0, 0.040]  z [-0.092,-0.080]
+      shaft           x [-0.200,-0.137]  y [-0.015, 0.015]  z [-0.015, 0.015]
+    Sidewalls 40 mm tall: ASSUMPTION within the men's rule (<= 2 in = 51 mm, parameters.md);
+    the 250 x 160 mm opening is the head link's (one inside width, no taper to the 76 mm throat).
+    Every box lies inside the head link's bucket walls, so in the rigid model (this link's
+    collisions off for the ball) nothing changes; in the mesh model the head link's collisions
+    are off for the ball instead. Massless (the head's 0.35 kg stays on the head link, so the
+    arm's dynamics are the same in both models); inertial origin = link frame, so PyBullet's
+    link velocity is the head frame origin's.
+  -->
+  <joint name="frame_mount" type="fixed">
+    <parent link="head"/>
+    <child link="lacrosse_frame"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+  </joint>
+
+  <link name="lacrosse_frame">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="0"/>
+      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
+    </inertial>
+    <collision name="scoop">
+      <origin xyz="0.131 0.020 0" rpy="0 0 0"/>
+      <geometry><box size="0.012 0.040 0.184"/></geometry>
+    </collision>
+    <collision name="throat">
+      <origin xyz="-0.131 0.020 0" rpy="0 0 0"/>
+      <geometry><box size="0.012 0.040 0.184"/></geometry>
+    </collision>
+    <collision name="sidewall_left">
+      <origin xyz="0 0.020 0.086" rpy="0 0 0"/>
+      <geometry><box size="0.25 0.040 0.012"/></geometry>
+    </collision>
+    <collision name="sidewall_right">
+      <origin xyz="0 0.020 -0.086" rpy="0 0 0"/>
+      <geometry><box size="0.25 0.040 0.012"/></geometry>
+    </collision>
+    <collision name="shaft">
       <origin xyz="-0.1685 0 0" rpy="0 0 0"/>
       <geometry><box size="0.063 0.03 0.03"/></geometry>
     </collision>

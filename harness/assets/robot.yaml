@@ -53,6 +53,16 @@ pocket_sensor_volume:
   min: [-0.125, -0.005, -0.08]
   max: [0.125, 0.06, 0.08]
 
+# The compliant-mesh pocket (backend.net.model=mesh, sim/net.py). Its opening and tie line (the
+# frame's inner faces and lower edge, y = 0.040) come from the frame link's boxes in robot.urdf;
+# its material from the backend config (conf/backend/sim.yaml, net.*).
+pocket_mesh:
+  frame_link: lacrosse_frame
+  # Rest depth of the mesh's lowest point below the mouth plane (head y), m. parameters.md: a
+  # legal pocket is roughly 60-70 mm deep (a ball in it must not sit below the sidewall's lower
+  # edge). A resting ball's centre then lies at ~0.033 m, inside the sensor volume above.
+  depth_m: 0.065
+
 # Detection volume of the modelled proximity sensor in the head (sim.sensors, and what a real
 # catch sensor is set up to see), head frame: "ball centre inside this box" = the sensor sees a
 # ball. Its own volume, not pocket_sensor_volume (the ground-truth flag): the inner part of the

@@ -1,0 +1,576 @@
+"""The lacrosse pocket: a compliant string mesh tied to the head's rigid frame.
+
+Two models, picked by ``backend.net.model``:
+
+* ``rigid`` (today's default, kept until the lead flips it): the URDF ``head`` link's dead
+  bucket, a floor and four 72 mm walls, with the restitution drawn per trial. PyBullet does all
+  of it; this module only reports which part the ball touched.
+* ``mesh``: the head link's bucket is switched off for the ball; the ball meets the rigid frame
+  (link ``lacrosse_frame`` of ``harness/assets/robot.urdf``: scoop, two sidewalls, throat and
+  shaft stub, 12 mm boxes, PyBullet rigid contact with ``frame_restitution``) and the pocket,
+  which is no collision shape but a force computed here every physics step.
+
+Mesh model (head frame: origin at the mouth centre, y into the pocket, x toward the scoop)
+    Rest shape: over the frame opening ``x_min < x < x_max``, ``z_min < z < z_max`` the mesh
+    hangs from the tie line (the frame boxes' lower edge, y = ``tie_depth_m``) to ``depth_m``
+    at the centre: ``y_rest = tie + (depth - tie) (1 - xi^2) (1 - zeta^2)`` with xi, zeta the
+    opening's normalised coordinates in [-1, 1].
+    Stiffness: two families of tensioned strings, each spanning the opening. A string of length
+    L under tension is stiffer toward its ends, k(s) = T L / (s (L - s)); normalised to the
+    centre and the two families in parallel,
+    ``k = k_centre / 2 * (1 / (1 - xi^2) + 1 / (1 - zeta^2))``, capped at
+    ``edge_stiffness_max_ratio * k_centre``. At the rim the ball therefore rebounds livelier.
+    Normal force along the local surface normal n, penetration delta of the ball into the rest
+    surface and its rate: ``F_n = max(0, k delta (1 + s delta^2) + (c + lam delta) delta_rate)``:
+    a spring that stiffens as the strings straighten (s), linear damping (c) and a
+    Hunt-Crossley-type term (lam delta delta_rate) whose share of the energy grows with impact
+    speed, so restitution falls with speed; because c and lam do not scale with k, the stiffer
+    rim is also less damped. The mesh never pulls (F_n >= 0). The ball may meet the mesh from
+    the front or (passing behind the head) from the back; the side is latched while in contact.
+    Tangential: Coulomb friction (``friction``) at the contact point on the ball's surface,
+    regularised below ``friction * F_n / slip_damping`` by viscous slip damping, with the ball's
+    spin in the slip velocity (a ball rolls to the bottom of the pocket), and a rolling
+    resistance torque ``rolling_resistance * r * F_n`` against the ball's rotation relative to
+    the head.
+
+Integration, converged in the time step
+    The ball's motion relative to the head, with gravity, the aerodynamic force of the physics
+    step and the mesh force, is integrated inside each physics step with explicit-midpoint
+    sub-steps of ~1 / ``substep_hz`` (head translating at its point velocity, rotation frozen,
+    over one physics step). The mesh impulse / dt (and the angular impulse / dt as a torque) is
+    applied to the ball with ``applyExternalForce`` so PyBullet's velocity after the step equals
+    the sub-stepped one exactly; PyBullet's semi-implicit Euler position update would then lag
+    (an O(dt) energy error that made a 600 Hz drop rebound 15 % low in a prototype), so after
+    the step the ball is moved by the difference between the sub-stepped position and PyBullet's
+    prediction of its own update (a correction of a fraction of a millimetre, applied on top of
+    whatever rigid contact did in the same step). The reaction force acts on the head link at
+    the contact point (the rolling-resistance torque's reaction, < 5 mN m, is left out).
+
+Cost
+    Nothing is computed while the ball is farther than ``GATE_M`` from the head (the head pose
+    is refreshed once per control period then); near the head, one ``getLinkState`` and one
+    ``getContactPoints`` per physics step, plus the sub-steps (plain floats) while in contact.
+
+Contacts (for the failure taxonomy, :mod:`harness.metrics`)
+    Per physics step the module records whether the ball touched the frame (PyBullet contact
+    points on the frame link; in the rigid model, head-link contacts shallower than the tie
+    line) or the pocket (mesh force > 0; rigid: head-link contacts deeper than the tie line),
+    accumulated until the backend takes them for the tick's ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import pybullet as p
+import yaml
+
+from harness.ball import GRAVITY
+
+NET_MODELS = ("rigid", "mesh")
+FRAME_BOXES = ("scoop", "throat", "sidewall_left", "sidewall_right")  # collision names in the URDF
+GATE_M = 0.45  # m, ball-to-head distance under which the pocket is evaluated every physics step
+GRAVITY_XYZ = tuple(float(g) for g in GRAVITY)  # the world PyBullet is given (sim/backend.py)
+SOLID_SPHERE_INERTIA = 0.4  # I = 0.4 m r^2 (PyBullet's sphere; a lacrosse ball is solid rubber)
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Hydra schema ``backend.net``: the pocket model and the mesh's material (the geometry is
+    the robot's: ``harness/assets/robot.urdf`` frame link + ``robot.yaml`` ``pocket_mesh``).
+    Sources and assumptions per value in ``conf/backend/sim.yaml``."""
+
+    model: str = "rigid"  # "rigid" (the dead bucket) | "mesh"
+    stiffness_n_per_m: float = 2000.0  # normal stiffness at the pocket centre
+    stiffening_per_m2: float = 625.0  # s in k delta (1 + s delta^2): doubles at 40 mm
+    damping_n_s_per_m: float = 3.0  # c, linear normal damping
+    hunt_crossley_n_s_per_m2: float = 1000.0  # lam, Hunt-Crossley-type damping lam delta rate
+    edge_stiffness_max_ratio: float = 20.0  # cap of k / k_centre near the tie line
+    friction: float = 0.6  # Coulomb coefficient ball rubber on nylon mesh
+    slip_damping_n_s_per_m: float = 30.0  # viscous regularisation of sticking
+    rolling_resistance: float = 0.1  # rolling-resistance coefficient (torque / (r F_n))
+    spin_damping_n_m_s: float = 0.01  # viscous regularisation of the rolling resistance
+    frame_restitution: float = 0.7  # ball on the moulded frame (Bullet multiplies: ball's is 1)
+    frame_friction: float = 0.5
+    substep_hz: float = 4800.0  # internal integration rate of the mesh contact
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        if self.model not in NET_MODELS:
+            raise ValueError(f"backend.net.model must be one of {list(NET_MODELS)}, got {self.model!r}")
+        ranges = {
+            "stiffness_n_per_m": (1.0, 1e6),
+            "stiffening_per_m2": (0.0, 1e6),
+            "damping_n_s_per_m": (0.0, 1e3),
+            "hunt_crossley_n_s_per_m2": (0.0, 1e6),
+            "edge_stiffness_max_ratio": (1.0, 1e3),
+            "friction": (0.0, 2.0),
+            "slip_damping_n_s_per_m": (0.0, 1e3),
+            "rolling_resistance": (0.0, 1.0),
+            "spin_damping_n_m_s": (0.0, 1.0),
+            "frame_restitution": (0.0, 1.0),
+            "frame_friction": (0.0, 2.0),
+            "substep_hz": (600.0, 100_000.0),
+        }
+        for key, (lo, hi) in ranges.items():
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"backend.net.{key} must be in [{lo:g}, {hi:g}], got {v!r}")
+
+
+@dataclass(frozen=True)
+class PocketGeometry:
+    """The pocket opening and the mesh's rest shape, head frame, m (see the module docstring)."""
+
+    x_min: float
+    x_max: float
+    z_min: float
+    z_max: float
+    tie_depth_m: float  # y of the frame's lower edge, where the mesh is tied
+    depth_m: float  # y of the rest shape's lowest point (the opening's centre)
+    frame_link: str  # the URDF link holding the frame boxes
+
+    def __post_init__(self) -> None:
+        if not (self.x_min < self.x_max and self.z_min < self.z_max):
+            raise ValueError(f"pocket opening is empty: x [{self.x_min}, {self.x_max}], z [{self.z_min}, {self.z_max}]")
+        if not (0.0 <= self.tie_depth_m < self.depth_m <= 0.2):
+            raise ValueError(
+                f"pocket_mesh.depth_m must be in ({self.tie_depth_m}, 0.2] m (deeper than the frame's "
+                f"lower edge at {self.tie_depth_m} m), got {self.depth_m}"
+            )
+
+
+def load_pocket_geometry(urdf_path: Path | str, yaml_path: Path | str) -> PocketGeometry:
+    """Opening and tie line from the frame link's collision boxes (inner faces of the scoop,
+    throat and sidewalls; their lower edge), depth from ``robot.yaml`` ``pocket_mesh``."""
+    with open(yaml_path) as f:
+        spec = yaml.safe_load(f)["pocket_mesh"]
+    frame_link = str(spec["frame_link"])
+    root = ET.parse(urdf_path).getroot()
+    link = next((ln for ln in root.iter("link") if ln.get("name") == frame_link), None)
+    if link is None:
+        raise ValueError(f"{urdf_path}: no link {frame_link!r} (robot.yaml pocket_mesh.frame_link)")
+    boxes = {}
+    for col in link.iter("collision"):
+        name = col.get("name")
+        if name in FRAME_BOXES:
+            xyz = [float(v) for v in col.find("origin").get("xyz").split()]
+            size = [float(v) for v in col.find("geometry/box").get("size").split()]
+            boxes[name] = ([c - s / 2 for c, s in zip(xyz, size)], [c + s / 2 for c, s in zip(xyz, size)])
+    missing = set(FRAME_BOXES) - set(boxes)
+    if missing:
+        raise ValueError(f"{urdf_path}: link {frame_link!r} lacks collision boxes {sorted(missing)}")
+    return PocketGeometry(
+        x_min=boxes["throat"][1][0], x_max=boxes["scoop"][0][0],
+        z_min=boxes["sidewall_right"][1][2], z_max=boxes["sidewall_left"][0][2],
+        tie_depth_m=min(b[1][1] for b in boxes.values()),
+        depth_m=float(spec["depth_m"]), frame_link=frame_link,
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# Pure model (plain floats: it runs at the sub-step rate)
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SurfacePoint:
+    """The rest surface under a point (x, z) of the opening, head frame."""
+
+    y: float  # m, rest depth
+    normal: tuple[float, float, float]  # unit normal, pointing deeper (+y side)
+    stiffness_n_per_m: float
+
+
+def rest_surface(x: float, z: float, geom: PocketGeometry, cfg: NetConfig) -> SurfacePoint | None:
+    """Rest depth, normal and local stiffness under (x, z); None outside the opening."""
+    r = _surface(x, z, _law(geom, cfg))
+    return None if r is None else SurfacePoint(r[0], (r[1], r[2], r[3]), r[4])
+
+
+def normal_force(delta: float, delta_rate: float, stiffness: float, cfg: NetConfig) -> float:
+    """Normal mesh force (N) for penetration ``delta`` (m) > 0 and its rate (m/s); >= 0."""
+    return _normal(delta, delta_rate, stiffness, cfg.stiffening_per_m2, cfg.damping_n_s_per_m,
+                   cfg.hunt_crossley_n_s_per_m2)
+
+
+def linear_restitution(stiffness: float, damping: float, mass: float) -> float:
+    """Closed-form restitution of a mass on a linear spring-damper that cannot pull.
+
+    With zeta = c / (2 sqrt(k m)) < 1 the contact ends when the force k x + c x' reaches zero,
+    at omega_d t = pi - 2 asin(zeta), where the speed is exactly exp(-zeta omega t) times the
+    impact speed: e = exp(-zeta (pi - 2 asin zeta) / sqrt(1 - zeta^2)). (The textbook
+    exp(-zeta pi / sqrt(1 - zeta^2)) ends the contact at x = 0 with the spring pulling.)
+    """
+    zeta = damping / (2.0 * math.sqrt(stiffness * mass))
+    if zeta >= 1.0:
+        return 0.0
+    return math.exp(-zeta * (math.pi - 2.0 * math.asin(zeta)) / math.sqrt(1.0 - zeta * zeta))
+
+
+@dataclass(frozen=True)
+class ContactStep:
+    """One physics step of the ball against the mesh, head frame (frozen over the step)."""
+
+    position: tuple[float, float, float]  # ball centre at the end, m
+    velocity: tuple[float, float, float]  # ball velocity relative to the head point, m/s
+    spin: tuple[float, float, float]  # ball angular velocity, rad/s
+    impulse: tuple[float, float, float]  # mesh impulse on the ball over the step, N s
+    angular_impulse: tuple[float, float, float]  # mesh angular impulse about the centre, N m s
+    touched: bool  # the mesh pushed at some sub-step
+    max_deflection_m: float  # largest penetration of the rest surface during the step
+
+
+def integrate_contact(
+    position: tuple[float, float, float],
+    velocity: tuple[float, float, float],
+    spin: tuple[float, float, float],
+    head_spin: tuple[float, float, float],
+    accel: tuple[float, float, float],
+    side: int,
+    dt: float,
+    n_sub: int,
+    geom: PocketGeometry,
+    cfg: NetConfig,
+    mass: float,
+    radius: float,
+) -> ContactStep:
+    """Explicit-midpoint integration of the ball against the mesh over ``dt`` in ``n_sub`` steps.
+
+    position / velocity: ball centre and its velocity relative to the head's material point,
+    head frame; spin / head_spin: ball and head angular velocity (head frame); accel: the other
+    accelerations (gravity + aerodynamic force / m, head frame); side +1: the ball is in front
+    of the mesh (in the pocket), -1 behind it.
+    """
+    law = _law(geom, cfg)
+    inertia = SOLID_SPHERE_INERTIA * mass * radius * radius
+    h = dt / n_sub
+    x, y, z = position
+    ux, uy, uz = velocity
+    wx, wy, wz = spin
+    hx, hy, hz = head_spin
+    ax, ay, az = accel
+    jx = jy = jz = lx = ly = lz = 0.0
+    touched = False
+    dmax = 0.0
+    im, ii, hh = 1.0 / mass, 1.0 / inertia, 0.5 * h
+    for _ in range(n_sub):
+        f = _wrench(x, y, z, ux, uy, uz, wx - hx, wy - hy, wz - hz, side, radius, law)
+        if f is None:
+            fx = fy = fz = tx = ty = tz = 0.0
+        else:
+            fx, fy, fz, tx, ty, tz, d = f
+        xm, ym, zm = x + hh * ux, y + hh * uy, z + hh * uz
+        uxm, uym, uzm = ux + hh * (ax + fx * im), uy + hh * (ay + fy * im), uz + hh * (az + fz * im)
+        wxm, wym, wzm = wx + hh * tx * ii, wy + hh * ty * ii, wz + hh * tz * ii
+        f = _wrench(xm, ym, zm, uxm, uym, uzm, wxm - hx, wym - hy, wzm - hz, side, radius, law)
+        if f is None:
+            fx = fy = fz = tx = ty = tz = 0.0
+        else:
+            fx, fy, fz, tx, ty, tz, d = f
+            touched = True
+            dmax = max(dmax, d)
+        x, y, z = x + h * uxm, y + h * uym, z + h * uzm
+        ux, uy, uz = ux + h * (ax + fx * im), uy + h * (ay + fy * im), uz + h * (az + fz * im)
+        wx, wy, wz = wx + h * tx * ii, wy + h * ty * ii, wz + h * tz * ii
+        jx, jy, jz = jx + h * fx, jy + h * fy, jz + h * fz
+        lx, ly, lz = lx + h * tx, ly + h * ty, lz + h * tz
+    return ContactStep((x, y, z), (ux, uy, uz), (wx, wy, wz), (jx, jy, jz), (lx, ly, lz), touched, dmax)
+
+
+def front_side(position: tuple[float, float, float], geom: PocketGeometry) -> int:
+    """+1 when the ball centre is in front of the rest surface (the pocket side), else -1; the
+    surface is extended beyond the opening at its edge value."""
+    x, y, z = position
+    law = _law(geom, None)
+    xc = min(max(x, geom.x_min), geom.x_max)
+    zc = min(max(z, geom.z_min), geom.z_max)
+    xi = (xc - law.xc) / law.ax
+    ze = (zc - law.zc) / law.az
+    y_rest = geom.tie_depth_m + (geom.depth_m - geom.tie_depth_m) * (1 - xi * xi) * (1 - ze * ze)
+    return 1 if y < y_rest else -1
+
+
+@dataclass(frozen=True)
+class _Law:
+    """Plain-float constants of the mesh law (derived once per config)."""
+
+    xc: float
+    zc: float
+    ax: float  # half-extents of the opening
+    az: float
+    x_min: float
+    x_max: float
+    z_min: float
+    z_max: float
+    tie: float
+    sag: float  # depth - tie
+    k0: float
+    k_max: float
+    stiffening: float
+    c: float
+    lam: float
+    mu: float
+    c_slip: float
+    mu_roll: float
+    c_roll: float
+
+
+_LAW_CACHE: dict[tuple, _Law] = {}
+
+
+def _law(geom: PocketGeometry, cfg: NetConfig | None) -> _Law:
+    key = (geom, cfg)
+    law = _LAW_CACHE.get(key)
+    if law is None:
+        cfg_ = cfg or NetConfig()
+        law = _Law(
+            xc=0.5 * (geom.x_min + geom.x_max), zc=0.5 * (geom.z_min + geom.z_max),
+            ax=0.5 * (geom.x_max - geom.x_min), az=0.5 * (geom.z_max - geom.z_min),
+            x_min=geom.x_min, x_max=geom.x_max, z_min=geom.z_min, z_max=geom.z_max,
+            tie=geom.tie_depth_m, sag=geom.depth_m - geom.tie_depth_m,
+            k0=cfg_.stiffness_n_per_m, k_max=cfg_.edge_stiffness_max_ratio * cfg_.stiffness_n_per_m,
+            stiffening=cfg_.stiffening_per_m2, c=cfg_.damping_n_s_per_m, lam=cfg_.hunt_crossley_n_s_per_m2,
+            mu=cfg_.friction, c_slip=cfg_.slip_damping_n_s_per_m,
+            mu_roll=cfg_.rolling_resistance, c_roll=cfg_.spin_damping_n_m_s,
+        )
+        if len(_LAW_CACHE) > 64:
+            _LAW_CACHE.clear()
+        _LAW_CACHE[key] = law
+    return law
+
+
+def _surface(x: float, z: float, L: _Law):
+    """(y_rest, nx, ny, nz, k) under (x, z), or None outside the opening."""
+    if not (L.x_min < x < L.x_max and L.z_min < z < L.z_max):
+        return None
+    xi = (x - L.xc) / L.ax
+    ze = (z - L.zc) / L.az
+    sx = 1.0 - xi * xi
+    sz = 1.0 - ze * ze
+    y_rest = L.tie + L.sag * sx * sz
+    gx = -2.0 * L.sag * xi * sz / L.ax  # d y_rest / dx
+    gz = -2.0 * L.sag * ze * sx / L.az
+    inv = 1.0 / math.sqrt(1.0 + gx * gx + gz * gz)
+    k = min(0.5 * L.k0 * (1.0 / sx + 1.0 / sz), L.k_max)
+    return y_rest, -gx * inv, inv, -gz * inv, k
+
+
+def _normal(delta, rate, k, stiffening, c, lam):
+    return max(0.0, k * delta * (1.0 + stiffening * delta * delta) + (c + lam * delta) * rate)
+
+
+def _wrench(x, y, z, ux, uy, uz, wx, wy, wz, side, radius, L: _Law):
+    """Mesh force and torque on the ball (head frame) and the penetration, or None (no contact).
+    (ux, uy, uz): ball velocity relative to the head; (wx, wy, wz): spin relative to the head."""
+    s = _surface(x, z, L)
+    if s is None:
+        return None
+    y_rest, nx, ny, nz, k = s
+    dist = (y_rest - y) * ny  # centre's distance in front of the surface (ny = cos of the slope)
+    delta = radius - side * dist
+    if delta <= 0.0:
+        return None
+    rate = side * (ux * nx + uy * ny + uz * nz)
+    fn = _normal(delta, rate, k, L.stiffening, L.c, L.lam)
+    # contact point offset from the centre, toward the mesh: rho = side * radius * n
+    rx, ry, rz = side * radius * nx, side * radius * ny, side * radius * nz
+    # slip velocity of the ball's surface at the contact point, tangential part
+    vx = ux + wy * rz - wz * ry
+    vy = uy + wz * rx - wx * rz
+    vz = uz + wx * ry - wy * rx
+    vn = vx * nx + vy * ny + vz * nz
+    vx, vy, vz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+    slip = math.sqrt(vx * vx + vy * vy + vz * vz)
+    gain = L.c_slip
+    if slip * gain > L.mu * fn:
+        gain = L.mu * fn / slip
+    ftx, fty, ftz = -gain * vx, -gain * vy, -gain * vz
+    spin = math.sqrt(wx * wx + wy * wy + wz * wz)
+    roll = L.c_roll
+    if spin * roll > L.mu_roll * radius * fn:
+        roll = L.mu_roll * radius * fn / spin
+    fnx = -side * fn
+    return (
+        fnx * nx + ftx, fnx * ny + fty, fnx * nz + ftz,
+        ry * ftz - rz * fty - roll * wx, rz * ftx - rx * ftz - roll * wy, rx * fty - ry * ftx - roll * wz,
+        delta,
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# PyBullet shell: one per backend, re-attached to every new world
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PocketContacts:
+    """What the ball touched since the last call of :meth:`PocketPhysics.take_contacts`."""
+
+    frame: bool  # the rigid frame (scoop, sidewalls, throat, shaft stub)
+    net: bool  # the pocket (mesh, or the rigid bucket below the tie line)
+
+
+def _mat(quat) -> tuple:
+    return p.getMatrixFromQuaternion(quat)  # row-major 3x3: R[i][j] = m[3 i + j]
+
+
+def _to_local(m, v):
+    return (m[0] * v[0] + m[3] * v[1] + m[6] * v[2],
+            m[1] * v[0] + m[4] * v[1] + m[7] * v[2],
+            m[2] * v[0] + m[5] * v[1] + m[8] * v[2])
+
+
+def _to_world(m, v):
+    return (m[0] * v[0] + m[1] * v[1] + m[2] * v[2],
+            m[3] * v[0] + m[4] * v[1] + m[5] * v[2],
+            m[6] * v[0] + m[7] * v[1] + m[8] * v[2])
+
+
+class PocketPhysics:
+    """The pocket in one PyBullet world: mesh forces (``mesh``) and contact bookkeeping (both).
+
+    Lifecycle: :meth:`attach` after the world is built (sets the collision filters and the
+    frame's contact material); per physics step :meth:`before_step` (before ``stepSimulation``,
+    with the ball state and the other external force applied this step) and :meth:`after_step`;
+    per tick :meth:`take_contacts`.
+    """
+
+    def __init__(self, cfg: NetConfig, geom: PocketGeometry, mass: float, radius: float,
+                 dt: float, refresh_steps: int):
+        self.cfg = cfg
+        self.geom = geom
+        self.mass = mass
+        self.radius = radius
+        self.dt = dt
+        self.n_sub = max(1, math.ceil(cfg.substep_hz * dt - 1e-9))
+        self.refresh_steps = max(1, refresh_steps)
+        self.mesh = cfg.model == "mesh"
+
+    def attach(self, client: int, robot_id: int, ball_id: int, head_link: int, frame_link: int) -> None:
+        self.c, self.robot, self.ball = client, robot_id, ball_id
+        self.head_link, self.frame_link = head_link, frame_link
+        if self.mesh:  # the bucket off for the ball; the frame is the head's rigid part
+            p.setCollisionFilterPair(robot_id, ball_id, head_link, -1, 0, physicsClientId=client)
+            p.changeDynamics(robot_id, frame_link, restitution=self.cfg.frame_restitution,
+                             lateralFriction=self.cfg.frame_friction, physicsClientId=client)
+        else:  # the frame boxes lie inside the bucket's walls: leave the bucket alone
+            p.setCollisionFilterPair(robot_id, ball_id, frame_link, -1, 0, physicsClientId=client)
+        self.contact_link = frame_link if self.mesh else head_link
+        self._head = None  # (position, rotation, linear velocity, angular velocity) of the frame
+        self._since_refresh = self.refresh_steps
+        self._near = False
+        self._side = 1
+        self._in_contact = False
+        self._correction = None
+        self._touched_frame = self._touched_net = False
+        self.max_deflection_m = 0.0
+        self.contact_steps = 0
+
+    def _refresh_head(self) -> None:
+        s = p.getLinkState(self.robot, self.frame_link, computeLinkVelocity=1,
+                           computeForwardKinematics=1, physicsClientId=self.c)
+        self._head = (s[0], _mat(s[1]), s[6], s[7])  # inertial origin = link frame (URDF)
+        self._since_refresh = 0
+
+    def _gate(self, ball_pos) -> bool:
+        self._since_refresh += 1
+        if self._head is None or self._since_refresh >= self.refresh_steps:
+            self._refresh_head()
+        hp = self._head[0]
+        dx, dy, dz = ball_pos[0] - hp[0], ball_pos[1] - hp[1], ball_pos[2] - hp[2]
+        near = dx * dx + dy * dy + dz * dz < GATE_M * GATE_M
+        if near and self._since_refresh:
+            self._refresh_head()
+        return near
+
+    def before_step(self, ball_pos, ball_vel, ball_spin, other_force) -> None:
+        """Apply this step's mesh force (``mesh``); ``other_force`` (N, world): what else acts
+        on the ball this step besides gravity (the aerodynamic force)."""
+        self._near = self._gate(ball_pos)
+        self._correction = None
+        if not (self.mesh and self._near):
+            return
+        hp, m, hv, hw = self._head
+        rel = (ball_pos[0] - hp[0], ball_pos[1] - hp[1], ball_pos[2] - hp[2])
+        # velocity of the head's material point under the ball centre
+        vp = (hv[0] + hw[1] * rel[2] - hw[2] * rel[1],
+              hv[1] + hw[2] * rel[0] - hw[0] * rel[2],
+              hv[2] + hw[0] * rel[1] - hw[1] * rel[0])
+        r0 = _to_local(m, rel)
+        if not self._in_contact:
+            self._side = front_side(r0, self.geom)
+        g = GRAVITY_XYZ
+        acc_w = (other_force[0] / self.mass + g[0], other_force[1] / self.mass + g[1],
+                 other_force[2] / self.mass + g[2])
+        step = integrate_contact(
+            r0, _to_local(m, (ball_vel[0] - vp[0], ball_vel[1] - vp[1], ball_vel[2] - vp[2])),
+            _to_local(m, ball_spin), _to_local(m, hw), _to_local(m, acc_w), self._side,
+            self.dt, self.n_sub, self.geom, self.cfg, self.mass, self.radius,
+        )
+        self._in_contact = step.touched
+        if not step.touched:
+            return
+        self._touched_net = True
+        self.contact_steps += 1
+        self.max_deflection_m = max(self.max_deflection_m, step.max_deflection_m)
+        dt = self.dt
+        jw = _to_world(m, step.impulse)
+        force = (jw[0] / dt, jw[1] / dt, jw[2] / dt)
+        lw = _to_world(m, step.angular_impulse)
+        c = self.c
+        p.applyExternalForce(self.ball, -1, force, ball_pos, p.WORLD_FRAME, physicsClientId=c)
+        p.applyExternalTorque(self.ball, -1, (lw[0] / dt, lw[1] / dt, lw[2] / dt), p.WORLD_FRAME,
+                              physicsClientId=c)
+        # reaction on the head at the contact point (ball surface toward the mesh)
+        s = _surface(r0[0], r0[2], _law(self.geom, self.cfg))
+        n = _to_world(m, (s[1], s[2], s[3])) if s is not None else _to_world(m, (0.0, 1.0, 0.0))
+        k = self._side * self.radius
+        point = (ball_pos[0] + k * n[0], ball_pos[1] + k * n[1], ball_pos[2] + k * n[2])
+        p.applyExternalForce(self.robot, self.head_link, (-force[0], -force[1], -force[2]), point,
+                             p.WORLD_FRAME, physicsClientId=c)
+        # position correction: sub-stepped end position minus PyBullet's own update
+        dr = _to_world(m, (step.position[0] - r0[0], step.position[1] - r0[1], step.position[2] - r0[2]))
+        v1 = [ball_vel[i] + (acc_w[i] + force[i] / self.mass) * dt for i in range(3)]
+        self._correction = tuple(vp[i] * dt + dr[i] - v1[i] * dt for i in range(3))
+
+    def after_step(self) -> None:
+        """Apply the position correction of the mesh contact; record the rigid contacts."""
+        if not self._near:
+            return
+        c = self.c
+        if self._correction is not None:
+            pos, orn = p.getBasePositionAndOrientation(self.ball, physicsClientId=c)
+            lin, ang = p.getBaseVelocity(self.ball, physicsClientId=c)
+            d = self._correction
+            p.resetBasePositionAndOrientation(self.ball, (pos[0] + d[0], pos[1] + d[1], pos[2] + d[2]),
+                                              orn, physicsClientId=c)
+            p.resetBaseVelocity(self.ball, lin, ang, physicsClientId=c)
+        for cp in p.getContactPoints(bodyA=self.ball, bodyB=self.robot, physicsClientId=c):
+            if cp[4] != self.contact_link or cp[9] <= 0.0:
+                continue
+            if self.mesh:
+                self._touched_frame = True
+                continue
+            s = p.getLinkState(self.robot, self.frame_link, computeForwardKinematics=1, physicsClientId=c)
+            hp, m = s[0], _mat(s[1])
+            pt = cp[6]
+            depth = _to_local(m, (pt[0] - hp[0], pt[1] - hp[1], pt[2] - hp[2]))[1]
+            if depth > self.geom.tie_depth_m:
+                self._touched_net = True
+            else:
+                self._touched_frame = True
+
+    def take_contacts(self) -> PocketContacts:
+        out = PocketContacts(frame=self._touched_frame, net=self._touched_net)
+        self._touched_frame = self._touched_net = False
+        return out
+
+    def diagnostics(self) -> dict:
+        return {"model": self.cfg.model, "max_deflection_m": self.max_deflection_m if self.mesh else float("nan"),
+                "mesh_contact_steps": self.contact_steps}
