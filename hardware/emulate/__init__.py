@@ -6,7 +6,8 @@
   reports MCI_STOPPED until the stream returns (what a RAPID loop around EGMRunJoint does).
 * ``tracker`` -- the ball world and the stereo tracker: the released ball flies by
   :func:`harness.ball.rk4_step` (drag, Magnus), is caught kinematically once its centre enters
-  the pocket's sensor volume (an idealised pocket: it then rides in the head), lies still on the
+  the pocket's sensor volume (an idealised pocket: it then settles to the pocket's
+  centre and rides in the head), lies still on the
   floor, and is published as tracker datagrams with noise, dropouts and latency.
 * ``sensor`` -- the pocket's proximity sensor on a TCP port (``socket://`` for pyserial):
   :meth:`harness.robot.RobotModel.in_pocket` of the emulated ball and the FK of the emulated

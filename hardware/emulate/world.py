@@ -3,7 +3,7 @@
 The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`,
 the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (extrapolated
 along their velocity from the newest bus sample). Capture is kinematic: once the ball centre
-is in the pocket's sensor volume it keeps its pose in the head frame. Camera frames on a
+is in the pocket's sensor volume it rides with the head, settling to the volume's centre in ~50 ms. Camera frames on a
 ``tracker_rate_hz`` grid are published ``tracker_latency_s`` after mid-exposure as tracker
 datagrams: position + N(0, noise^2), velocity + N(0, (noise x rate)^2), a diagonal covariance
 that says so, ``n_views = 2``; a dropout frame (and every frame without a ball in flight) is
@@ -37,6 +37,8 @@ class World:
         self.spin = np.zeros(3)
         self.caught_local: np.ndarray | None = None
         self.release_t: float | None = None
+        lo, hi = self.robot.pocket_volume
+        self.pocket_centre = 0.5 * (np.asarray(lo) + np.asarray(hi))
 
     def release(self, t: float, p, v, spin) -> None:
         self.p, self.v, self.spin = np.asarray(p, float), np.asarray(v, float), np.asarray(spin, float)
@@ -46,6 +48,9 @@ class World:
         if not self.flying:
             return
         if self.caught_local is not None and head_pos is not None:
+            # a caught ball settles toward the middle of the pocket (within ~50 ms): the sensor,
+            # which computes its own FK, then sees it well inside its volume, not on an edge
+            self.caught_local += (self.pocket_centre - self.caught_local) * min(1.0, dt / 0.05)
             new_p = head_pos + head_rot @ self.caught_local
             self.v = (new_p - self.p) / dt
             self.p = new_p
