@@ -38,7 +38,7 @@ import numpy as np
 
 from hardware.config import EgmConfig
 from hardware.egm.codec import EgmDecodeError, RobotFeedback, decode_robot, encode_sensor
-from hardware.netcheck import HardwareConfigError, bind_udp, resolve_host
+from hardware.netcheck import bind_udp, resolve_host
 from hardware.rt import realtime
 from hardware.safety import CommandFault, LinkMonitor, LinkState, SafetyLimits, limit_filter
 
@@ -319,5 +319,3 @@ class EgmEndpoint:
             with self._lock:
                 self.counters["send_errors"] += 1
 
-
-__all__ = ["COUNTERS", "EgmEndpoint", "HardwareConfigError", "JointFeedback"]
