@@ -2,7 +2,7 @@
 #   python -m harness.train controller=bgs backend=sim thrower=mechanical
 # Schema: harness.train.TrainConfig (errors name train.<field>). Re-running the same command
 # resumes from the run dir's state.npz; train.iterations / max_episodes / n_workers / workers /
-# export_path / checkpoint_every may change between chunks (they are not part of the run dir name).
+# ray_address / export_path / checkpoint_every may change between chunks (they are not part of the run dir name).
 defaults:
   - base_train_config
   - controller: bgs
@@ -12,7 +12,7 @@ defaults:
   - _self_
 
 seed: 0                 # unused by training (train.seed picks the ledgers)
-progress: false
+progress: true          # a bar over the BGS iterations on stderr (the log lines print above it)
 
 predictor:
   model: ballistic      # what the policy's ball image is built with (the controller's default)
@@ -48,6 +48,7 @@ train:
   # execution
   workers: local          # local (spawn pool) | ray (pip install -e .[ray])
   n_workers: 2            # 0 = in-process
+  ray_address: ""         # workers=ray: "" starts a local Ray; an address (or auto) joins an existing cluster
   # init / output
   init_checkpoint: ""     # a controller .npz to start from (fine-tuning)
   init_out_scale: 0.01
@@ -63,7 +64,7 @@ hydra:
     config:
       override_dirname:
         exclude_keys: [controller, thrower, backend, train.iterations, train.max_episodes,
-                       train.n_workers, train.workers, train.export_path, train.checkpoint_every,
+                       train.n_workers, train.workers, train.ray_address, train.export_path, train.checkpoint_every,
                        progress]
   run:
     dir: outputs/train/${thrower.name}/${backend.name}/seed${train.seed}/${hydra:job.override_dirname}

@@ -13,7 +13,7 @@ defaults:
   - tune: sqp_cma
 
 seed: 0                 # unused by tuning (tune.seed picks the ledgers)
-progress: false
+progress: true          # a bar over the iterations on stderr (the log lines print above it)
 
 predictor:
   model: ballistic

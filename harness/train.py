@@ -106,6 +106,7 @@ class TrainConfig:
     # -- execution
     workers: str = "local"  # "local" (spawn process pool) | "ray"
     n_workers: int = 2  # 0: in this process
+    ray_address: str = ""  # workers=ray: "" = a local Ray, else ray.init(address=...) of an existing cluster ("auto")
     # -- initialisation / output
     init_checkpoint: str = ""  # a controller .npz to start from (fine-tuning); "" = pre-train/init
     init_out_scale: float = 0.01  # output-layer scale of a fresh initialisation
@@ -192,7 +193,8 @@ def train_config(node: DictConfig | dict) -> TrainConfig:
         raise ConfigError(msg) from None
 
 
-RESUMABLE_TRAIN_KEYS = ("iterations", "max_episodes", "workers", "n_workers", "export_path", "checkpoint_every")
+RESUMABLE_TRAIN_KEYS = ("iterations", "max_episodes", "workers", "n_workers", "ray_address", "export_path",
+                        "checkpoint_every")
 
 
 def _resume_key(cfg: DictConfig) -> str:
@@ -226,7 +228,8 @@ def initial_policy(tc: TrainConfig, run, robot, run_dir: Path, log) -> tuple[np.
 
     arch = run.controller.arch()
     if tc.init_checkpoint:
-        ck = load_checkpoint(resolve_checkpoint(tc.init_checkpoint))
+        key = "train.init_checkpoint"
+        ck = load_checkpoint(resolve_checkpoint(tc.init_checkpoint, key=key), key=key)
         if ck.arch != arch:
             raise ConfigError(f"train.init_checkpoint: architecture {ck.arch} differs from controller's {arch}")
         return np.asarray(ck.theta, np.float32), ck.normaliser, {"init": str(tc.init_checkpoint)}
@@ -259,7 +262,7 @@ def schedule_of(tc: TrainConfig) -> Schedule:
         eval_trials=tc.eval_trials, seed=tc.seed, eval_seed_offset=tc.eval_seed_offset,
         checkpoint_every=tc.checkpoint_every, max_episodes=tc.max_episodes,
         common_random_numbers=tc.common_random_numbers, workers=tc.workers, n_workers=tc.n_workers,
-        config_key="train",
+        ray_address=tc.ray_address, config_key="train",
     )
 
 
@@ -299,7 +302,7 @@ def train(cfg: DictConfig, run_dir: Path, log=None) -> dict:
         run_dir, BGSStrategy(tc.bgs(), prefix="train"), world, schedule_of(tc), RewardObjective(tc.reward),
         _resume_key(cfg), start, restore,
         log_base={"phase": tc.phase, "backend": run.backend.name, "thrower": run.thrower.name},
-        log=log, export_names=("policy", "best"), meta=meta,
+        log=log, export_names=("policy", "best"), meta=meta, progress=run.progress,
     )
     if tc.export_path:
         src = run_dir / ("best.npz" if (run_dir / "best.npz").exists() else "policy.npz")

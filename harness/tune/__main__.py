@@ -80,6 +80,7 @@ def tune(cfg: DictConfig, run_dir: Path, log=None) -> TuneResult:
         log_base={"phase": tc.phase, "backend": run.backend.name, "thrower": run.thrower.name,
                   "strategy": tc.strategy},
         log=log, export_names=("current", "best"), log_extra_columns=("strategy", "sigma"), meta=meta,
+        progress=run.progress, best_tiebreak_reward=True,
     )
 
 
