@@ -4,7 +4,7 @@
 
 For ``n_throws`` seeded throws around the paper's mechanical thrower (parameters.md), the true
 flight is integrated with :func:`harness.ball.integrate` (drag + Magnus, random spin), fed to
-:class:`harness.perception.Perception` frame by frame (default config: noise, dropouts,
+:class:`sim.stereo.StereoPerception` frame by frame (default config: noise, dropouts,
 outliers, latency; the last ``OCCLUSION_S`` before the catch occluded), and the estimate
 available at ``t_c - delta`` is propagated with :class:`harness.ball.Predictor` to ``t_c``, the
 time the true ball crosses x = ``CATCH_X``. The error is |p_hat(t_c) - p(t_c)|. Two pipelines
@@ -32,7 +32,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from harness.ball import LACROSSE, BallParams, Predictor, integrate  # noqa: E402
-from harness.perception import Fusion, Perception, PerceptionConfig  # noqa: E402
+from harness.estimation import Fusion  # noqa: E402
+from sim.stereo import PerceptionConfig, StereoPerception  # noqa: E402
 
 CATCH_X = 0.3  # m: the catch plane the error is measured at
 DELTAS = (0.5, 0.3, 0.15, 0.05)  # s before t_c
@@ -102,10 +103,10 @@ def run_track(
     query_times: list[float],
     occlusion_s: float = OCCLUSION_S,
 ):
-    """Drive a Perception over the true flight; the estimate available at each query time."""
+    """Drive a StereoPerception over the true flight; the estimate available at each query time."""
     if cfg.random_phase or abs(cfg.rate_hz - 1.0 / TRUTH_DT) > 1e-9:
         raise ValueError("run_track needs frames on the truth grid (rate 125 Hz, random_phase off)")
-    per = Perception(cfg, ball)
+    per = StereoPerception(cfg, ball)
     per.reset(rng)
     frames = per.frame_times(0.0, max(query_times))
     idx = np.rint(frames / TRUTH_DT).astype(int) - 1
@@ -185,7 +186,7 @@ def time_updates(cfg: PerceptionConfig, ball: BallParams, n_throws: int = 20, se
     for ss in root.spawn(n_throws):
         throw_ss, percep_ss = ss.spawn(2)
         truth = true_flight(sample_throw(np.random.default_rng(throw_ss)), ball)
-        per = Perception(cfg, ball)
+        per = StereoPerception(cfg, ball)
         per.reset(np.random.default_rng(percep_ss))
         frames = per.frame_times(0.0, truth.t_c)
         idx = np.rint(frames / TRUTH_DT).astype(int) - 1
@@ -197,14 +198,14 @@ def time_updates(cfg: PerceptionConfig, ball: BallParams, n_throws: int = 20, se
             cap_wall.append(w1 - w0)
             cap_cpu.append(c1 - c0)
         # replay the same measurement stream through a fresh filter, timing update() alone
-        per2 = Perception(cfg, ball)
+        per2 = StereoPerception(cfg, ball)
         per2.reset(np.random.default_rng(percep_ss))
         for t, j in zip(frames, idx):
             per2.capture(t, truth.p[j], truth.v[j], occluded=False)
         filt = per2.filter
-        for _, stamp, _, z, r in sorted(per2._pending):
+        for m in sorted((item[2] for item in per2._pending), key=lambda m: m.stamp):
             w0, c0 = wall(), cpu()
-            res = filt.update(stamp, z, r)
+            res = filt.update(m)
             c1, w1 = cpu(), wall()
             if res is Fusion.ACCEPTED or res is Fusion.REJECTED:
                 upd_wall.append(w1 - w0)

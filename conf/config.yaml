@@ -41,4 +41,4 @@ hydra:
     subdir: ${hydra:runtime.choices.controller}/${hydra:runtime.choices.thrower}/${hydra:runtime.choices.backend}/seed${seed}/${hydra:job.override_dirname}
   callbacks:
     aggregate_sweep:
-      _target_: harness.sweep.AggregateSweepCallback
+      _target_: harness.sweep_callback.AggregateSweepCallback

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from harness.plugins import CONTROLLER, Registry
 from harness.protocols import Command, ControllerStats, Observation
 
 
@@ -19,8 +21,9 @@ class HoldConfig:
 class HoldController:
     """Commands the first observed joint state for the whole trial."""
 
-    def __init__(self, name: str = "hold", robot=None, predictor=None):
-        self.name = name
+    def __init__(self, config: HoldConfig = HoldConfig(), robot: Any = None, predictor: Any = None):
+        self.config = config
+        self.name = config.name
         self._q = np.zeros(7)
         self._stats = ControllerStats()
 
@@ -37,3 +40,8 @@ class HoldController:
 
     def close(self) -> None:
         pass
+
+
+def register(registry: Registry) -> None:
+    """Entry point ``agile_catching.plugins: hold``."""
+    registry.add(CONTROLLER, "hold", target="controllers.hold.HoldController", schema=HoldConfig)

@@ -1,14 +1,18 @@
 """Hydra schemas: every config group is validated by a dataclass in the ConfigStore.
 
 The domain modules own frozen config dataclasses with a ``validate()`` that names the field and
-its allowed range (``ThrowerConfig``, ``PerceptionConfig``, ``SimConfig``, ...). Frozen
-dataclasses cannot be used as Hydra schemas directly (OmegaConf marks them read-only, which
+its allowed range (``ThrowerConfig``, ``BallParams``, ``LoopConfig``, and each plugin's schema).
+Frozen dataclasses cannot be used as Hydra schemas directly (OmegaConf marks them read-only, which
 forbids command-line overrides), so :func:`schema_of` derives a mutable twin with the same
-fields and types, registered here. After composition :func:`validate` turns every group back
-into its frozen domain object, which runs the range checks before any trial starts.
+fields and types. After composition :func:`validate` turns every group back into its frozen
+domain object, which runs the range checks before any trial starts.
 
-Only the composition root (``harness.__main__``, ``harness.train``, tests) imports this module,
-since it names the controller and backend packages.
+Schemas come from the framework (thrower, ball) and from the plugin registry
+(:func:`harness.plugins.discover`: controllers, backends); this module never names a plugin.
+They are stored under the private group ``_schema`` (``_schema/controller/sqp``,
+``_schema/thrower``, ...), never in the group they validate, so ``controller=<schema>`` is not
+a choosable option; an option's YAML file pulls its schema in with
+``defaults: [/_schema/controller/sqp@_here_, _self_]``.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from harness import plugins
 from harness.ball import BallParams
 from harness.loop import LoopConfig
 
@@ -32,6 +37,7 @@ class ConfigError(ValueError):
 
 
 _SCHEMAS: dict[str, type] = {}  # schema class name -> frozen domain class
+_TARGETS: dict[str, str] = {}  # schema class name -> the registered ``_target_``
 
 
 def schema_of(cls: type, target: str | None = None) -> type:
@@ -62,6 +68,8 @@ def schema_of(cls: type, target: str | None = None) -> type:
     schema.__module__ = __name__
     globals()[name] = schema
     _SCHEMAS[name] = cls
+    if target is not None:
+        _TARGETS[name] = target
     return schema
 
 
@@ -99,39 +107,31 @@ class RootSchema:
     sweep_name: str = "sweep"
 
 
-def _groups() -> dict[str, dict[str, tuple[type, str | None]]]:
-    """group -> {schema name: (domain class, _target_ or None)}."""
-    from controllers.hold import HoldConfig
+SCHEMA_GROUP = "_schema"  # private ConfigStore group holding every schema (not a choosable option)
+
+
+def _framework_schemas() -> dict[str, type]:
+    """Schemas of the framework's own groups: ConfigStore name -> frozen domain class."""
     from harness.throws import ThrowerConfig
-    from sim.backend import SimConfig
 
-    groups: dict[str, dict[str, tuple[type, str | None]]] = {
-        "controller": {"base_hold": (HoldConfig, "controllers.hold.HoldController")},
-        "thrower": {"base_thrower": (ThrowerConfig, None)},
-        "backend": {"base_sim": (SimConfig, "sim.backend.PyBulletBackend")},
-        "ball": {"base_ball": (BallParams, None)},
-    }
-    from controllers.bgs import BGSControllerConfig
-    from controllers.sqp import SQPConfig
-
-    groups["controller"]["base_sqp"] = (SQPConfig, "controllers.sqp.SQPController")
-    groups["controller"]["base_bgs"] = (BGSControllerConfig, "controllers.bgs.BGSController")
-    return groups
+    return {"thrower": ThrowerConfig, "ball": BallParams}
 
 
 _REGISTERED = False
 
 
 def register() -> None:
-    """Store every schema in Hydra's ConfigStore (idempotent)."""
+    """Store the root schema and every group's schema in Hydra's ConfigStore (idempotent)."""
     global _REGISTERED
     if _REGISTERED:
         return
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=RootSchema)
-    for group, entries in _groups().items():
-        for name, (cls, target) in entries.items():
-            cs.store(group=group, name=name, node=schema_of(cls, target))
+    for name, cls in _framework_schemas().items():
+        cs.store(group=SCHEMA_GROUP, name=name, node=schema_of(cls))
+    for entry in plugins.discover().entries():
+        if entry.kind in plugins.CONFIGURABLE:
+            cs.store(group=f"{SCHEMA_GROUP}/{entry.kind}", name=entry.name, node=schema_of(entry.schema, entry.target))
     _REGISTERED = True
 
 
@@ -156,12 +156,16 @@ class RunConfig:
 
 
 def _domain_of(node: DictConfig, group: str) -> Any:
-    schema = OmegaConf.get_type(node)
-    cls = _SCHEMAS.get(getattr(schema, "__name__", ""))
+    schema_name = getattr(OmegaConf.get_type(node), "__name__", "")
+    cls = _SCHEMAS.get(schema_name)
     if cls is None:
-        raise ConfigError(f"{group}: config has no registered schema (add `defaults: [base_...]`)")
+        raise ConfigError(
+            f"{group}: config has no registered schema (its YAML needs `defaults: [/{SCHEMA_GROUP}/{group}/<name>@_here_, _self_]`)"
+        )
     values = OmegaConf.to_container(node, resolve=True)
-    values.pop("_target_", None)
+    target = values.pop("_target_", None)
+    if schema_name in _TARGETS and target != _TARGETS[schema_name]:
+        raise ConfigError(f"{group}._target_ is set by its plugin ({_TARGETS[schema_name]!r}), got {target!r}")
     try:
         return to_domain(cls, values)
     except (ValueError, TypeError) as exc:

@@ -1,15 +1,23 @@
 """The trial loop: the only place where a controller meets a backend.
 
-``backend.reset(throw)``, ``controller.reset(obs)``, then at 75 Hz: observation ->
-``controller.act`` -> ``backend.step``, until the outcome is decided or the time limit.
+``backend.reset(throw)`` (home -> arm -> release; the t = 0 observation), ``controller.reset(obs)``,
+then at 75 Hz: observation -> ``controller.act`` -> ``backend.step``, until the outcome is
+decided or the time limit. Anything that raises calls ``backend.abort(reason)`` (safe stop)
+first; a controller exception is recorded (the trial's ``error``), everything else propagates.
 
-Latency is charged to the clock: the previous command keeps running while the controller
-computes (``compute_time_s`` passed to ``Backend.step``). A call longer than one control period
-is a deadline miss: the loop then holds the previous command for the whole periods the call
-overran (the observations of those ticks are never seen by the controller, as on a synchronous
-robot loop) and applies the late command in the following period. ``latency_mode="measured"``
-charges the measured wall time of each call; ``"modelled"`` charges a fixed
-``modelled_latency_s`` so runs are bit-reproducible.
+Time is the backend's clock (``backend.clock``, :mod:`harness.clock`); the loop asks it:
+
+* **simulated** (sim): latency is charged to the clock. The previous command keeps running
+  while the controller computes (``compute_time_s`` passed to ``Backend.step``). A call longer
+  than one control period is a deadline miss: the loop then holds the previous command for the
+  whole periods the call overran (the observations of those ticks are never seen by the
+  controller, as on a synchronous robot loop) and applies the late command in the following
+  period. ``latency_mode="measured"`` charges the measured wall time of each call;
+  ``"modelled"`` charges a fixed ``modelled_latency_s`` so runs are bit-reproducible.
+* **wall** (hardware): time passes on its own, so nothing is charged (``compute_time_s = 0``)
+  and nothing is replayed: ``step`` sends the command and returns the observation at the next
+  tick boundary. A deadline miss is a gap of more than ``DEADLINE_GAP_PERIODS`` control periods
+  between consecutive observation stamps.
 """
 
 from __future__ import annotations
@@ -36,6 +44,8 @@ from harness.records import TrialRecord, finite_or_nan, git_commit, package_vers
 from harness.throws import trial_rng
 
 STREAM_CONTROLLER = 201  # trial_rng stream id handed to a controller's seed_trial
+
+DEADLINE_GAP_PERIODS = 1.5  # wall clock: an observation this many periods after the last is late
 
 
 @dataclass(frozen=True)
@@ -124,14 +134,73 @@ class _TraceBuilder:
         return EpisodeTrace(**{k: np.asarray(v) for k, v in self.rows.items()})
 
 
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One throw's run: the trace and what the loop measured."""
+
+    trace: EpisodeTrace
+    act_times_s: tuple[float, ...]  # per controller call: its (foreground) wall time, s
+    deadline_misses: int  # calls that overran their control period (see the module docstring)
+    error: str  # "Type: message" of the controller exception that ended the episode, "" if none
+
+
+def _timed_act(controller: Controller, obs: Observation) -> tuple[Command, float]:
+    """The controller's command and the wall time (s) of its foreground part.
+
+    A controller that runs its planner inside ``act`` only to simulate a background thread
+    (SQP's ``async_mode=simulated``) reports the foreground part (``last_foreground_s``)."""
+    start = time.perf_counter()
+    cmd = controller.act(obs)
+    measured = time.perf_counter() - start
+    foreground = getattr(controller, "last_foreground_s", None)
+    if foreground is not None:
+        measured = min(measured, float(foreground))
+    return cmd, measured
+
+
+def _after_tick(obs: Observation, backend: Backend, held: int, floor_ticks: int, cfg: LoopConfig) -> tuple[bool, int, int]:
+    """After a tick: (stop now, ticks the ball has been in the pocket, ticks on the floor)."""
+    if obs.fault is not None:
+        return True, held, floor_ticks
+    truth = backend.ground_truth()
+    in_pocket = truth.ball_in_pocket if (truth is not None and cfg.catch_source == "truth") else obs.proximity
+    held = held + 1 if in_pocket else 0
+    if held >= hold_ticks(CONTROL_PERIOD_S):
+        return True, held, floor_ticks  # caught: the outcome is decided
+    if truth is not None:
+        floor_ticks = floor_ticks + 1 if truth.ball_on_floor else 0
+        if floor_ticks * CONTROL_PERIOD_S >= cfg.floor_stop_s or truth.ball_pos[0] < -1.5:
+            return True, held, floor_ticks
+    return False, held, floor_ticks
+
+
+def _running(obs: Observation, held: int, cfg: LoopConfig) -> bool:
+    """Within the time limit, or past it only while a ball in the pocket awaits its hold decision."""
+    return obs.t < cfg.time_limit_s - 1e-9 or (0 < held and obs.t < cfg.time_limit_s + HOLD_S + 2 * CONTROL_PERIOD_S)
+
+
 def run_episode(
     controller: Controller,
     backend: Backend,
     throw: ThrowSpec,
     fk,
     cfg: LoopConfig,
-) -> tuple[EpisodeTrace, dict]:
-    """Run one throw; returns the trace and loop statistics (act times, deadline misses, error)."""
+) -> EpisodeResult:
+    """Run one throw (see the module docstring for time, latency and deadline misses).
+
+    ``fk`` (q (7,) -> (p, R)) gives the head pose for the trace when the backend has no ground
+    truth. Any exception, including Ctrl-C, calls ``backend.abort`` before it propagates; a
+    controller exception ends the episode with ``error`` set (and ``abort`` called).
+    """
+    try:
+        return _episode(controller, backend, throw, fk, cfg)
+    except BaseException as exc:
+        backend.abort(f"{type(exc).__name__}: {exc}")
+        raise
+
+
+def _episode(controller: Controller, backend: Backend, throw: ThrowSpec, fk, cfg: LoopConfig) -> EpisodeResult:
+    simulated = backend.clock.simulated
     obs = backend.reset(throw)
     seed_trial = getattr(controller, "seed_trial", None)  # optional: see Controller
     if seed_trial is not None:
@@ -143,51 +212,49 @@ def run_episode(
     act_times: list[float] = []
     deadline_misses = 0
     error = ""
-    need_hold = hold_ticks(CONTROL_PERIOD_S)
-    held = 0
-    floor_ticks = 0
-    # past the time limit only while a ball in the pocket still waits for its hold decision
-    while obs.t < cfg.time_limit_s - 1e-9 or (0 < held and obs.t < cfg.time_limit_s + HOLD_S + 2 * CONTROL_PERIOD_S):
-        start = time.perf_counter()
+    held = floor_ticks = 0
+    while _running(obs, held, cfg):
         try:
-            cmd = controller.act(obs)
+            cmd, measured = _timed_act(controller, obs)
         except Exception as exc:  # a controller bug must not crash a sweep: record it
             error = f"{type(exc).__name__}: {exc}"
+            backend.abort(f"controller raised {error}")
             break
-        measured = time.perf_counter() - start
-        # A controller that runs its planner inside ``act`` only to simulate a background
-        # thread (SQP's async_mode=simulated) reports the foreground part of the call.
-        foreground = getattr(controller, "last_foreground_s", None)
-        if foreground is not None:
-            measured = min(measured, float(foreground))
         act_times.append(measured)
-        compute = measured if cfg.latency_mode == "measured" else cfg.modelled_latency_s
-        overrun = int(compute // CONTROL_PERIOD_S)
-        if overrun:
-            deadline_misses += 1
-            for _ in range(overrun):
-                obs = backend.step(prev, CONTROL_PERIOD_S)
-                trace.add(obs, prev, backend)
-            compute -= overrun * CONTROL_PERIOD_S
-        obs = backend.step(cmd, compute)
-        trace.add(obs, cmd, backend)
+        if simulated:
+            obs, missed = _advance_simulated(backend, trace, prev, cmd, measured, cfg)
+        else:
+            obs, missed = _advance_wall(backend, trace, cmd, obs.t)
+        deadline_misses += missed
         prev = cmd
-        if obs.fault is not None:
+        stop, held, floor_ticks = _after_tick(obs, backend, held, floor_ticks, cfg)
+        if stop:
             break
-        truth = backend.ground_truth()
-        in_pocket = truth.ball_in_pocket if (truth is not None and cfg.catch_source == "truth") else obs.proximity
-        held = held + 1 if in_pocket else 0
-        if held >= need_hold:
-            break  # caught: the outcome is decided
-        if truth is not None:
-            floor_ticks = floor_ticks + 1 if truth.ball_on_floor else 0
-            if floor_ticks * CONTROL_PERIOD_S >= cfg.floor_stop_s or truth.ball_pos[0] < -1.5:
-                break
-    return trace.build(), {
-        "act_times": act_times,
-        "deadline_misses": deadline_misses,
-        "error": error,
-    }
+    return EpisodeResult(trace=trace.build(), act_times_s=tuple(act_times), deadline_misses=deadline_misses, error=error)
+
+
+def _advance_simulated(
+    backend: Backend, trace: _TraceBuilder, prev: Command, cmd: Command, measured: float, cfg: LoopConfig
+) -> tuple[Observation, int]:
+    """Simulated clock: charge the call's compute time; an overrun holds ``prev`` for the whole
+    periods it cost (ticks the controller never sees), then applies ``cmd``. (obs, missed 0/1)."""
+    compute = measured if cfg.latency_mode == "measured" else cfg.modelled_latency_s
+    overrun = int(compute // CONTROL_PERIOD_S)
+    if overrun:
+        for _ in range(overrun):
+            trace.add(backend.step(prev, CONTROL_PERIOD_S), prev, backend)
+        compute -= overrun * CONTROL_PERIOD_S
+    obs = backend.step(cmd, compute)
+    trace.add(obs, cmd, backend)
+    return obs, int(overrun > 0)
+
+
+def _advance_wall(backend: Backend, trace: _TraceBuilder, cmd: Command, t_prev: float) -> tuple[Observation, int]:
+    """Wall clock: the backend sends ``cmd`` now and returns the next tick's observation; a gap
+    of more than 1.5 control periods since the previous observation is a deadline miss."""
+    obs = backend.step(cmd, 0.0)
+    trace.add(obs, cmd, backend)
+    return obs, int(obs.t - t_prev > DEADLINE_GAP_PERIODS * CONTROL_PERIOD_S)
 
 
 def run_trial(
@@ -201,17 +268,18 @@ def run_trial(
     """One trial -> its record (and trace). Unreachable throws are recorded, not run."""
     wall = time.perf_counter()
     trace = None
-    stats_loop = {"act_times": [], "deadline_misses": 0, "error": ""}
+    episode: EpisodeResult | None = None
     extra: dict = {}
     if throw.reachable:
-        trace, stats_loop = run_episode(controller, backend, throw, robot.fk, cfg)
+        episode = run_episode(controller, backend, throw, robot.fk, cfg)
+        trace = episode.trace
         extra = backend.diagnostics()
         m = trial_metrics(trace, robot.q_min, robot.q_max, robot.qd_max, robot.qdd_max, cfg.catch_source)
         stats = controller.stats()
         outcome = m.outcome
         if outcome == Outcome.FAULT:
             pass  # a backend fault outranks everything the controller reports
-        elif stats_loop["error"]:
+        elif episode.error:
             outcome = Outcome.SOLVER_FAIL  # the controller raised: recorded with its error text
         elif stats.failed and not m.caught:
             outcome = Outcome.SOLVER_FAIL
@@ -221,7 +289,7 @@ def run_trial(
         outcome = Outcome.UNREACHABLE
     solve_ms = np.asarray(stats.solve_times_s if stats else [], dtype=float) * 1e3
     latency_ms = np.asarray(stats.latencies_s if stats else [], dtype=float) * 1e3
-    act_ms = np.asarray(stats_loop["act_times"], dtype=float) * 1e3
+    act_ms = np.asarray(episode.act_times_s if episode else (), dtype=float) * 1e3
     v = np.asarray(throw.release_vel)
     record = TrialRecord(
         trial=throw.trial,
@@ -266,10 +334,10 @@ def run_trial(
         planner_latency_ms_max=float(np.max(latency_ms)) if latency_ms.size else float("nan"),
         act_ms_median=float(np.median(act_ms)) if act_ms.size else float("nan"),
         act_ms_max=float(np.max(act_ms)) if act_ms.size else float("nan"),
-        deadline_misses=int(stats_loop["deadline_misses"]),
+        deadline_misses=episode.deadline_misses if episode else 0,
         n_ticks=int(len(trace.t)) if trace is not None else 0,
         status_counts=json.dumps(dict(sorted((stats.status_counts if stats else {}).items()))),
-        error=stats_loop["error"],
+        error=episode.error if episode else "",
         wall_s=time.perf_counter() - wall,
         config_hash=identity.config_hash,
         package_version=package_version(),

@@ -23,6 +23,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from harness.clock import Clock
+
 CONTROL_RATE_HZ = 75.0
 CONTROL_PERIOD_S = 1.0 / CONTROL_RATE_HZ
 N_JOINTS = 7
@@ -139,12 +141,6 @@ class EpisodeTrace:
     touched_net: np.ndarray | None = None
 
 
-class ControllerStatus(str, enum.Enum):
-    OK = "ok"
-    NO_PLAN = "no_plan"  # nothing valid to execute yet (holding)
-    FAILED = "failed"  # unrecoverable: the trial is recorded as solver_fail
-
-
 @dataclass
 class ControllerStats:
     """Per-trial controller statistics, merged into the trial record."""
@@ -196,21 +192,35 @@ class Controller(Protocol):
 class Backend(Protocol):
     """A robot + ball world: PyBullet in ``sim/``, the real robot in ``hardware/``.
 
-    ``step`` models one control period of length ``CONTROL_PERIOD_S``: the previous command keeps
-    running for ``compute_time_s`` (the controller was thinking), then ``command`` takes over
-    until the end of the period. A hardware backend ignores ``compute_time_s`` because its wall
-    clock already paid it. Backends don't judge success; metrics are functions of what they
-    report.
+    Time (``clock``, :mod:`harness.clock`): the backend owns the trial's clock and the loop asks
+    it, never assumes. With a simulated clock (``clock.simulated``) time advances only in
+    ``step``, and ``step(command, compute_time_s)`` models one control period of length
+    ``CONTROL_PERIOD_S``: the previous command keeps running for ``compute_time_s`` (the
+    controller was thinking), then ``command`` takes over until the end of the period. With a
+    wall clock, time passes on its own: the loop passes ``compute_time_s = 0`` and ``step``
+    sends ``command`` at once and returns the observation at the next 75 Hz tick boundary
+    (a late call shows as a gap between observation stamps: a deadline miss).
+
+    Trial lifecycle: ``reset(throw)`` = home -> arm the thrower -> await the release (instant in
+    simulation), starting ``clock`` at the release and returning the t = 0 observation; then
+    ``step`` until the loop decides the outcome; ``abort(reason)`` (safe stop: hold, stop
+    sequence; a no-op in simulation) whenever anything raised during the trial -- the loop
+    always calls it, also on Ctrl-C. Backends don't judge success; metrics are functions of what
+    they report.
     """
 
     name: str
     physics_rate_hz: float
+    clock: Clock
 
     def reset(self, throw: ThrowSpec) -> Observation:
-        """Put the robot at home, arm the thrower with ``throw``; return the t = 0 observation."""
+        """Home -> arm -> await release (``clock.start()`` at the release); the t = 0 observation."""
 
     def step(self, command: Command, compute_time_s: float = 0.0) -> Observation:
-        """Advance one control period; return the observation at its end."""
+        """Advance one control period; return the observation at its end (see the class doc)."""
+
+    def abort(self, reason: str) -> None:
+        """Bring the robot to a safe stop after a failure (``reason``: what raised); must not raise."""
 
     def ground_truth(self) -> GroundTruth | None:
         """Simulation truth at the current time; None on hardware."""

@@ -405,6 +405,15 @@ def _rows(cols: list) -> list[list]:
 # --------------------------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class ScalarPose:
+    """Head pose as scalars of some math module: ``position`` [x, y, z] (m) and ``columns``
+    (R's columns = head x, y, z axes, each [x, y, z] in world)."""
+
+    position: list
+    columns: list
+
+
 def _frozen(a: Any) -> np.ndarray:
     arr = np.array(a, dtype=float)
     arr.setflags(write=False)
@@ -520,6 +529,15 @@ class RobotModel:
         """Head frame origin velocity in world: (v (3,) m/s, w (3,) rad/s) = J(q) qd."""
         t = self.jacobian(q) @ np.asarray(qd, dtype=float)
         return t[:3], t[3:]
+
+    def head_pose_scalars(self, q: Any, math_module: Any) -> ScalarPose:
+        """The head pose as expressions over any math module's scalars, from the same chain
+        code as :meth:`fk`: ``q`` indexable of 7 scalars (floats, numpy (B,) arrays, casadi
+        SX/MX, JAX tracers), ``math_module`` supplies ``cos``/``sin`` (``math``, ``numpy``,
+        ``casadi``, ``jax.numpy``). For batched / differentiable kinematics outside this class
+        (e.g. the BGS kinematic pre-training in JAX)."""
+        p, cols, _ = _chain(q, self._steps, math_module)
+        return ScalarPose(position=p, columns=cols)
 
     # ---------------------------------------------------------------- CasADi
 

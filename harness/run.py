@@ -27,9 +27,8 @@ from harness.throws import make_ledger
 
 
 def build_controller(run: RunConfig, robot, predictor):
-    cls = get_class(run.controller_target)
-    kwargs = {f.name: getattr(run.controller, f.name) for f in dataclasses.fields(run.controller)}
-    return cls(**kwargs, robot=robot, predictor=predictor)
+    """The registered controller target with its validated config (harness.plugins contract)."""
+    return get_class(run.controller_target)(run.controller, robot=robot, predictor=predictor)
 
 
 def build_backend(run: RunConfig, robot):

@@ -2,7 +2,8 @@
 tests between controllers that faced the same throw ledger.
 
 :func:`aggregate_sweep` is standalone (``python -m harness.sweep DIR``) and also runs at the end
-of every multirun through :class:`AggregateSweepCallback`. A job that failed or never finished
+of every multirun through :class:`harness.sweep_callback.AggregateSweepCallback` (Hydra lives
+there, so readers of sweeps never import it). A job that failed or never finished
 still contributes the trials it recorded, and is listed.
 """
 
@@ -15,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
-from hydra.experimental.callback import Callback
 
 from harness.records import JOB_STATUS, TRIALS_FILE, atomic_write_text, read_trials
 from harness.stats import format_markdown, mcnemar_table, sweep_table
@@ -115,28 +115,6 @@ def aggregate_sweep(sweep_dir: Path) -> SweepResult:
         parts.append("")
     atomic_write_text(sweep_dir / "summary.md", "\n".join(parts))
     return res
-
-
-class AggregateSweepCallback(Callback):
-    """Hydra callback: aggregate the sweep directory when a multirun ends."""
-
-    def on_multirun_end(self, config, **kwargs) -> None:
-        sweep_dir = Path(config.hydra.sweep.dir)
-        try:
-            res = aggregate_sweep(sweep_dir)
-        except FileNotFoundError as exc:  # no job recorded a single trial
-            print(f"sweep aggregation: {exc}", file=sys.stderr)
-            raise SystemExit(1) from None
-        print(f"\nSweep summary ({sweep_dir}/summary.md)")
-        print(format_markdown(res.table))
-        if len(res.paired):
-            print("\nPaired comparisons (exact McNemar)")
-            print(format_markdown(res.paired))
-        failed = [(job, status) for job, status in res.incomplete if status != "complete"]
-        if failed:
-            for job, status in failed:
-                print(f"job {status}: {job}", file=sys.stderr)
-            raise SystemExit(1)
 
 
 def main(argv: list[str] | None = None) -> int:

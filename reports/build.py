@@ -9,9 +9,9 @@ from pathlib import Path
 import pandas as pd
 
 from harness.records import SCHEMA_VERSION, atomic_write_text
-from reports import figures as F
-from reports import tables as T
+from reports import figures, tables
 from reports.document import Doc
+from reports.figures import Figure, Style
 from reports.load import ReportData, ordered_conditions
 from reports.trajectories import select_trials, trajectory_figures
 
@@ -33,7 +33,7 @@ class Options:
 class Result:
     out_dir: Path
     files: list[Path] = field(default_factory=list)
-    figures: list[F.Figure] = field(default_factory=list)
+    figures: list[Figure] = field(default_factory=list)
     gifs: list[Path] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)  # figures not drawn, and why
     problems: list[str] = field(default_factory=list)
@@ -61,18 +61,36 @@ def _training_summary(data: ReportData) -> pd.DataFrame:
 def _percent_strings(df: pd.DataFrame, columns: list[str]) -> pd.DataFrame:
     out = df.copy()
     for c in columns:
-        out[c] = [T.DASH if pd.isna(v) else f"{100.0 * float(v):.1f}%" for v in df[c]]
+        out[c] = [tables.DASH if pd.isna(v) else f"{100.0 * float(v):.1f}%" for v in df[c]]
     return out
 
 
 def build_report(data: ReportData, out_dir: Path, opts: Options = Options()) -> Result:
+    """Write the report of ``data`` into ``out_dir`` (tables, figures, GIFs, report.md/.html)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     res = Result(out_dir=out_dir, problems=list(data.problems))
-    trials = data.trials
     doc = Doc("Agile catching — evaluation report")
+    _provenance(doc, data)
+    _incomplete(doc, data, out_dir)
+    if data.has_trials:
+        catch = tables.catch_rate_table(data.trials)
+        _catch_rate(doc, catch, out_dir)
+        _comparisons(doc, data.trials, catch, out_dir, opts)
+        style = Style(data.trials)
+        _robustness(doc, res, data.trials, catch, style, out_dir)
+        _latency(doc, res, data.trials, style, out_dir)
+    if data.logs:
+        _training(doc, res, data, out_dir, opts)
+    if data.has_trials:
+        _trajectories(doc, res, data.trials, out_dir, opts)
+    _notes(doc, res)
+    _write(doc, res, out_dir, opts)
+    return res
 
-    # ---------------------------------------------------------------- provenance
+
+def _provenance(doc: Doc, data: ReportData) -> None:
+    trials = data.trials
     lines = [f"Sources: {', '.join(f'`{s}`' for s in data.sources)}."]
     if data.has_trials:
         jobs = trials["job"].nunique()
@@ -87,120 +105,146 @@ def build_report(data: ReportData, out_dir: Path, opts: Options = Options()) -> 
         lines.append(f"{len(data.logs)} training log(s): {', '.join(f'`{log.run}`' for log in data.logs)}.")
     doc.para(" ".join(lines))
 
-    if data.incomplete or data.problems:
-        doc.heading(1, "Incomplete data")
-        if data.incomplete:
-            doc.para("Jobs that did not complete (the trials they finished are included below):")
-            doc.table(T.write_table(out_dir, "incomplete", T.incomplete_table(data.incomplete)))
-        if data.problems:
-            doc.para("Problems found while reading (these records or logs are not in the report):")
-            doc.bullets(data.problems)
 
-    # ---------------------------------------------------------------- tables
-    if data.has_trials:
-        catch = T.catch_rate_table(trials)
-        doc.heading(1, "Catch rate")
-        doc.para("Catch rate per controller and condition, Clopper–Pearson 95% intervals, n = reachable "
-                 "throws (unreachable throws are excluded from every denominator). A cell a controller "
-                 "never ran is —.")  # fmt: skip
-        doc.table(T.write_table(out_dir, "catch_matrix", T.catch_matrix(catch), caption="Catch rate (CP 95\u0025 CI, n)"))
-        doc.heading(2, "Left/right breakdown")
-        doc.para("By throw side (catch rate among reachable throws to that side) and by catch pose (share "
-                 "of the controller's catches made in that pose: n = all catches). The full numeric "
-                 "table, one row per split, is `tables/catch_rate.csv`.")  # fmt: skip
-        sides = T.sides_table(catch)
-        doc.table(T.write_table(out_dir, "sides", sides, caption="Left/right breakdown"))
-        T.write_table(out_dir, "catch_rate", catch, caption="Catch rate by split")
+def _incomplete(doc: Doc, data: ReportData, out_dir: Path) -> None:
+    if not (data.incomplete or data.problems):
+        return
+    doc.heading(1, "Incomplete data")
+    if data.incomplete:
+        doc.para("Jobs that did not complete (the trials they finished are included below):")
+        doc.table(tables.write_table(out_dir, "incomplete", tables.incomplete_table(data.incomplete)))
+    if data.problems:
+        doc.para("Problems found while reading (these records or logs are not in the report):")
+        doc.bullets(data.problems)
 
-        paired = T.paired_comparisons(trials)
-        doc.heading(1, "Comparisons")
-        doc.heading(2, "Paired (same throws): exact McNemar")
-        doc.para("Controllers that faced the same throw ledger: trials paired on (seed, trial) within the "
-                 "same backend, thrower and condition, reachable for both. a_only / b_only are the "
-                 "discordant counts (caught by one controller only); p_holm is Holm-adjusted across the "
-                 "conditions of the same controller pair.")  # fmt: skip
-        shown = paired.drop(columns=["thrower"]) if "thrower" in paired else paired
-        doc.table(T.write_table(out_dir, "paired", shown, caption="Exact McNemar", csv_table=paired))
-        unpaired = T.unpaired_comparisons(trials, catch, paired, method=opts.unpaired_method)
-        doc.heading(2, "Unpaired (no shared throws)")
-        doc.para(f"Two-sided exact test (method column: {opts.unpaired_method}) where two samples share no "
-                 "throw: controllers that ran different ledgers of the same condition, or one controller "
-                 "on two backends (e.g. sim vs hardware). p_holm: Holm across conditions per pair.")  # fmt: skip
-        doc.table(T.write_table(out_dir, "unpaired", unpaired, caption="Unpaired exact tests"))
 
-        # ------------------------------------------------------------ figures
-        style = F.Style(trials)
-        doc.heading(1, "Robustness to distribution shifts")
-        for make, why in (
-            (lambda: F.catch_vs_speed(catch, trials, style, out_dir), "no slow / mechanical / fast records"),
-            (lambda: F.catch_vs_yaw(catch, style, out_dir), "no yaw-sweep records (no commanded yaw)"),
-            (lambda: F.catch_sides(catch, trials, style, out_dir), "no mechanical or hand_lob records"),
-        ):
-            fig = make()
-            if fig is None:
-                res.skipped.append(why)
-                doc.para(f"_(figure not drawn: {why})_")
-            else:
-                res.figures.append(fig)
-                doc.figure(fig)
+def _catch_rate(doc: Doc, catch: pd.DataFrame, out_dir: Path) -> None:
+    doc.heading(1, "Catch rate")
+    doc.para("Catch rate per controller and condition, Clopper–Pearson 95% intervals, n = reachable "
+             "throws (unreachable throws are excluded from every denominator). A cell a controller "
+             "never ran is —.")  # fmt: skip
+    doc.table(tables.write_table(out_dir, "catch_matrix", tables.catch_matrix(catch), caption="Catch rate (CP 95\u0025 CI, n)"))
+    doc.heading(2, "Left/right breakdown")
+    doc.para("By throw side (catch rate among reachable throws to that side) and by catch pose (share "
+             "of the controller's catches made in that pose: n = all catches). The full numeric "
+             "table, one row per split, is `tables/catch_rate.csv`.")  # fmt: skip
+    doc.table(tables.write_table(out_dir, "sides", tables.sides_table(catch), caption="Left/right breakdown"))
+    doc.heading(2, "Why trials failed")
+    doc.para("How each reachable trial ended (harness.metrics): missed (never touched the head), "
+             "rim_hit (first touched the frame), bounce_out (entered the pocket, never held), dropped "
+             "(held, then lost while cradling), solver_fail, fault; count and share of n.")  # fmt: skip
+    doc.table(tables.write_table(out_dir, "outcomes", tables.outcome_table(catch), caption="Outcomes"))
+    tables.write_table(out_dir, "catch_rate", catch, caption="Catch rate by split")
 
-        doc.heading(1, "Latency")
-        doc.para(f"Per-trial solve time (`solve_ms_median`, `solve_ms_max`) and action time (`act_ms_median`, "
-                 f"`act_ms_max`) against the {T.BUDGET_MS:.1f} ms control period (75 Hz). Columns: median of "
-                 "the per-trial medians, 95th percentile and maximum of the per-trial maxima (ms); trials "
-                 "whose slowest action exceeded the budget; deadline misses (calls that overran a period) "
-                 "in total, trials with at least one, and as % of control ticks.")  # fmt: skip
-        doc.table(T.write_table(out_dir, "latency", T.latency_table(trials), caption="Latency"))
-        fig = F.latency(trials, style, out_dir)
-        if fig is not None:
+
+def _comparisons(doc: Doc, trials: pd.DataFrame, catch: pd.DataFrame, out_dir: Path, opts: Options) -> None:
+    paired = tables.paired_comparisons(trials)
+    doc.heading(1, "Comparisons")
+    doc.heading(2, "Paired (same throws): exact McNemar")
+    doc.para("Controllers that faced the same throw ledger: trials paired on (seed, trial) within the "
+             "same backend, thrower and condition, reachable for both. a_only / b_only are the "
+             "discordant counts (caught by one controller only); p_holm is Holm-adjusted across the "
+             "conditions of the same controller pair.")  # fmt: skip
+    shown = paired.drop(columns=["thrower"]) if "thrower" in paired else paired
+    doc.table(tables.write_table(out_dir, "paired", shown, caption="Exact McNemar", csv_table=paired))
+    unpaired = tables.unpaired_comparisons(trials, catch, paired, method=opts.unpaired_method)
+    doc.heading(2, "Unpaired (no shared throws)")
+    doc.para(f"Two-sided exact test (method column: {opts.unpaired_method}) where two samples share no "
+             "throw: controllers that ran different ledgers of the same condition, or one controller "
+             "on two backends (e.g. sim vs hardware). p_holm: Holm across conditions per pair.")  # fmt: skip
+    doc.table(tables.write_table(out_dir, "unpaired", unpaired, caption="Unpaired exact tests"))
+
+
+def _robustness(doc: Doc, res: Result, trials: pd.DataFrame, catch: pd.DataFrame, style: Style, out_dir: Path) -> None:
+    doc.heading(1, "Robustness to distribution shifts")
+    for make, why in (
+        (lambda: figures.catch_vs_speed(catch, trials, style, out_dir), "no slow / mechanical / fast records"),
+        (lambda: figures.catch_vs_yaw(catch, style, out_dir), "no yaw-sweep records (no commanded yaw)"),
+        (lambda: figures.catch_sides(catch, trials, style, out_dir), "no mechanical or hand_lob records"),
+    ):
+        fig = make()
+        if fig is None:
+            res.skipped.append(why)
+            doc.para(f"_(figure not drawn: {why})_")
+        else:
             res.figures.append(fig)
             doc.figure(fig)
 
-    # ---------------------------------------------------------------- training
-    if data.logs:
-        doc.heading(1, "BGS training")
-        summary = _training_summary(data)
-        doc.para("Per log and phase: the last row's iteration, episodes and wall time, the last mean reward, "
-                 "the last and the best eval catch rate.")  # fmt: skip
-        shown = _percent_strings(summary, ["last_eval_rate", "best_eval_rate"])
-        doc.table(T.write_table(out_dir, "training", shown, caption="Training logs", csv_table=summary))
-        fig = F.training_curves(data.logs, trials, out_dir, x=opts.train_x, reference=opts.reference)
-        if fig is not None:
-            res.figures.append(fig)
-            doc.figure(fig)
-        if not (data.has_trials and (trials["controller_name"] == opts.reference).any()):
-            doc.para(f"_(no {opts.reference} records: no reference line)_")
 
-    # ---------------------------------------------------------------- trajectories
-    if data.has_trials:
-        selected, problems = select_trials(trials, list(opts.traj))
-        if selected or problems:
-            doc.heading(1, "Trajectories")
-        if selected and not opts.traj:
-            doc.para("The first caught and the first missed trial with a saved trajectory, per controller.")
-        figs, traces, more = trajectory_figures(selected, out_dir) if selected else ([], {}, [])
-        problems += more
-        for fig in figs:
-            res.figures.append(fig)
-            doc.figure(fig)
-        if opts.gifs is not False and traces:
-            from reports.render import render_trace_gif
+def _latency(doc: Doc, res: Result, trials: pd.DataFrame, style: Style, out_dir: Path) -> None:
+    doc.heading(1, "Latency")
+    doc.para(f"Per-trial solve time (`solve_ms_median`, `solve_ms_max`) and action time (`act_ms_median`, "
+             f"`act_ms_max`) against the {tables.BUDGET_MS:.1f} ms control period (75 Hz). Columns: median of "
+             "the per-trial medians, 95th percentile and maximum of the per-trial maxima (ms); trials "
+             "whose slowest action exceeded the budget; deadline misses (calls that overran a period) "
+             "in total, trials with at least one, and as % of control ticks.")  # fmt: skip
+    doc.table(tables.write_table(out_dir, "latency", tables.latency_table(trials), caption="Latency"))
+    fig = figures.latency(trials, style, out_dir)
+    if fig is not None:
+        res.figures.append(fig)
+        doc.figure(fig)
 
-            for sel, trace in list(traces.items())[: max(opts.max_gifs, 0)]:
-                path = out_dir / "figures" / f"replay_{sel.slug}.gif"
-                try:
-                    render_trace_gif(trace, path, width=opts.gif_size[0], height=opts.gif_size[1],
-                                     stride=opts.gif_stride,
-                                     title=f"{sel.controller} · {sel.condition} · trial {sel.trial}: {sel.outcome}")  # fmt: skip
-                except Exception as exc:  # noqa: BLE001 - a renderer problem must not lose the report
-                    problems.append(f"GIF of {sel.title} failed: {type(exc).__name__}: {exc}")
-                    continue
-                res.gifs.append(path)
-                doc.gif(path, f"Kinematic replay (PyBullet) of {sel.title}")
-        doc.bullets(problems)
-        res.problems += problems
 
-    # ---------------------------------------------------------------- notes
+def _training(doc: Doc, res: Result, data: ReportData, out_dir: Path, opts: Options) -> None:
+    doc.heading(1, "BGS training")
+    summary = _training_summary(data)
+    doc.para("Per log and phase: the last row's iteration, episodes and wall time, the last mean reward, "
+             "the last and the best eval catch rate.")  # fmt: skip
+    shown = _percent_strings(summary, ["last_eval_rate", "best_eval_rate"])
+    doc.table(tables.write_table(out_dir, "training", shown, caption="Training logs", csv_table=summary))
+    fig = figures.training_curves(data.logs, data.trials, out_dir, x=opts.train_x, reference=opts.reference)
+    if fig is not None:
+        res.figures.append(fig)
+        doc.figure(fig)
+    if not (data.has_trials and (data.trials["controller_name"] == opts.reference).any()):
+        doc.para(f"_(no {opts.reference} records: no reference line)_")
+
+
+def _trace_renderer():
+    """The registered trace renderer (the sim plugin's PyBullet replay), or None."""
+    from harness import plugins
+
+    found = plugins.discover().entries(plugins.TRACE_RENDERER)
+    return found[0].load() if found else None
+
+
+def _trajectories(doc: Doc, res: Result, trials: pd.DataFrame, out_dir: Path, opts: Options) -> None:
+    selected, problems = select_trials(trials, list(opts.traj))
+    if selected or problems:
+        doc.heading(1, "Trajectories")
+    if selected and not opts.traj:
+        doc.para("The first caught and the first missed trial with a saved trajectory, per controller.")
+    figs, traces, more = trajectory_figures(selected, out_dir) if selected else ([], {}, [])
+    problems += more
+    for fig in figs:
+        res.figures.append(fig)
+        doc.figure(fig)
+    if opts.gifs is not False and traces:
+        problems += _gifs(doc, res, traces, out_dir, opts)
+    doc.bullets(problems)
+    res.problems += problems
+
+
+def _gifs(doc: Doc, res: Result, traces: dict, out_dir: Path, opts: Options) -> list[str]:
+    """Kinematic replays of the selected traces; the problems met."""
+    render = _trace_renderer()
+    if render is None:
+        return ["no trace renderer registered (the sim plugin provides one): GIFs skipped"]
+    problems = []
+    for sel, trace in list(traces.items())[: max(opts.max_gifs, 0)]:
+        path = out_dir / "figures" / f"replay_{sel.slug}.gif"
+        try:
+            render(trace, path, width=opts.gif_size[0], height=opts.gif_size[1], stride=opts.gif_stride,
+                   title=f"{sel.controller} · {sel.condition} · trial {sel.trial}: {sel.outcome}")  # fmt: skip
+        except Exception as exc:  # noqa: BLE001 - a renderer problem must not lose the report
+            problems.append(f"GIF of {sel.title} failed: {type(exc).__name__}: {exc}")
+            continue
+        res.gifs.append(path)
+        doc.gif(path, f"Kinematic replay (PyBullet) of {sel.title}")
+    return problems
+
+
+def _notes(doc: Doc, res: Result) -> None:
     doc.heading(1, "How the numbers are made")
     doc.bullets([
         "Rates, intervals and tests come from `harness.stats` (Clopper–Pearson, exact McNemar with Holm, "
@@ -216,6 +260,8 @@ def build_report(data: ReportData, out_dir: Path, opts: Options = Options()) -> 
     if res.skipped:
         doc.para("Figures not drawn: " + "; ".join(res.skipped) + ".")
 
+
+def _write(doc: Doc, res: Result, out_dir: Path, opts: Options) -> None:
     if "md" in opts.formats:
         path = out_dir / "report.md"
         atomic_write_text(path, doc.to_markdown(out_dir))
@@ -224,4 +270,3 @@ def build_report(data: ReportData, out_dir: Path, opts: Options = Options()) -> 
         path = out_dir / "report.html"
         atomic_write_text(path, doc.to_html(out_dir))
         res.files.append(path)
-    return res

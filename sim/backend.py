@@ -33,7 +33,7 @@ import numpy as np
 import pybullet as p
 
 from harness.ball import GRAVITY, BallParams, aero_force_point
-from harness.perception import Perception, PerceptionConfig
+from harness.clock import SimulatedClock
 from harness.protocols import (
     CONTROL_PERIOD_S,
     CONTROL_RATE_HZ,
@@ -45,6 +45,7 @@ from harness.protocols import (
 )
 from harness.robot import load_robot
 from harness.throws import trial_rng
+from sim.stereo import PerceptionConfig, StereoPerception
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
 from sim.servo import ActuatorConfig, Servo, ServoLimits
@@ -134,7 +135,8 @@ class PyBulletBackend:
         self.dt = 1.0 / cfg.physics_rate_hz
         self.substeps = int(round(cfg.physics_rate_hz / CONTROL_RATE_HZ))
         self.client = p.connect(p.GUI if cfg.gui else p.DIRECT)
-        self.perception = Perception(cfg.perception, self.ball_params)
+        self.perception = StereoPerception(cfg.perception, self.ball_params)
+        self.clock = SimulatedClock()  # advanced by every physics step
         self._force_list = [float(f) for f in self.robot.effort_max * cfg.torque_scale]
         self._q_lo = [float(x) for x in self.robot.q_min]
         self._q_hi = [float(x) for x in self.robot.q_max]
@@ -216,7 +218,8 @@ class PyBulletBackend:
         return self.robot.home.copy()
 
     def reset(self, throw: ThrowSpec, q0: np.ndarray | None = None) -> Observation:
-        """Start a trial from ``q0`` (default: the robot's home pose), robot at rest."""
+        """Start a trial from ``q0`` (default: the robot's home pose), robot at rest: the
+        lifecycle's home -> arm -> release is instant here (the ball is released at t = 0)."""
         world_rng = trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_WORLD)
         lo, hi = self.cfg.pocket_restitution_min, self.cfg.pocket_restitution_max
         self.pocket_restitution = float(world_rng.uniform(lo, hi))
@@ -230,6 +233,7 @@ class PyBulletBackend:
         self._throw = throw
         self._step_index = 0
         self.t = 0.0
+        self.clock.start()
         self._set_command(q0, np.zeros(7), 0.0)
         self._pending: list[tuple[float, Command]] = []
         self._active_command: Command | None = None
@@ -310,6 +314,10 @@ class PyBulletBackend:
         return {"actuator": actuator, "joint_sensor": joints, "proximity": proximity,
                 "perception_latency_s": perception_latency, "physics_rate_hz": self.physics_rate_hz}
 
+    def abort(self, reason: str) -> None:
+        """Safe stop after a failure (the loop calls it): nothing to stop in a simulation; the
+        next ``reset`` rebuilds the world."""
+
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
             p.disconnect(self.client)
@@ -357,6 +365,7 @@ class PyBulletBackend:
         self.pocket.after_step()
         self._step_index += 1
         self.t = self._step_index * self.dt
+        self.clock.advance_to(self.t)
         if self._frames and self._frames[0] <= self.t + 1e-12:
             self._capture_due()
         self._sample_sensors()

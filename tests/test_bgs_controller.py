@@ -34,11 +34,12 @@ _apply = jax.jit(apply)
 
 def _normaliser(seed: int = 0) -> nz.Normaliser:
     rng = np.random.default_rng(seed)
-    n = nz.normaliser_init()
+    joints, ball = nz.normaliser_init()
     for _ in range(50):
         rows = np.concatenate([rng.normal([2, 0, 1], 0.5, (16, 3)), rng.normal([-4, 0, 1], 1.0, (16, 3))], axis=1)
-        n = nz.normaliser_update(n, ROBOT.home + rng.normal(0, 0.3, 7), rows)
-    return n
+        joints = nz.stats_update(joints, (ROBOT.home + rng.normal(0, 0.3, 7))[None, :])
+        ball = nz.stats_update(ball, rows)
+    return nz.Normaliser(joints, ball)
 
 
 def _obs(t: float, q: np.ndarray, ball: BallEstimate | None = None) -> Observation:
@@ -72,12 +73,12 @@ def test_checkpoint_round_trip_is_atomic(tmp_path, theta):
 def test_controller_from_checkpoint_checks_the_architecture(tmp_path, theta):
     path = str(tmp_path / "bgs.npz")
     save_checkpoint(path, theta, _normaliser(), ARCH)
-    c = BGSController(checkpoint=path, robot=ROBOT, predictor=PRED)
+    c = BGSController(BGSControllerConfig(checkpoint=path), robot=ROBOT, predictor=PRED)
     assert isinstance(c, Controller)
     with pytest.raises(ValueError, match="hidden"):
-        BGSController(checkpoint=path, robot=ROBOT, predictor=PRED, hidden=32)
+        BGSController(BGSControllerConfig(checkpoint=path, hidden=32), robot=ROBOT, predictor=PRED)
     with pytest.raises(FileNotFoundError, match="controller.checkpoint"):
-        BGSController(checkpoint=str(tmp_path / "missing.npz"), robot=ROBOT, predictor=PRED)
+        BGSController(BGSControllerConfig(checkpoint=str(tmp_path / "missing.npz")), robot=ROBOT, predictor=PRED)
 
 
 def test_config_group_builds_the_controller_through_the_composition_root(tmp_path, theta):
@@ -89,7 +90,7 @@ def test_config_group_builds_the_controller_through_the_composition_root(tmp_pat
     save_checkpoint(path, theta, _normaliser(), ARCH)
     yaml = OmegaConf.load(os.path.join(os.path.dirname(__file__), "..", "conf", "controller", "bgs.yaml"))
     assert yaml.checkpoint == "controllers/bgs/checkpoints/bgs_sim.npz"
-    assert yaml._target_ == "controllers.bgs.BGSController" and "base_bgs" in yaml.defaults
+    assert "_target_" not in yaml and "/_schema/controller/bgs@_here_" in yaml.defaults  # target: the plugin's
     body = OmegaConf.masked_copy(yaml, [k for k in yaml if k != "defaults"])
     schema = config.schema_of(BGSControllerConfig, "controllers.bgs.BGSController")
     node = OmegaConf.merge(OmegaConf.structured(schema), body, {"checkpoint": path})
@@ -174,27 +175,6 @@ def test_commands_respect_position_velocity_and_acceleration_limits(seed, scale)
         ok = np.abs(cmd.qd - prev_qd) <= ROBOT.qdd_max * DT + 1e-9
         assert np.all(ok | at_bound)
         prev_qd = cmd.qd
-
-
-def test_normaliser_is_frozen_unless_updating_and_the_delta_counts_ticks(theta):
-    n = _normaliser()
-    frozen = BGSController.from_params(theta, n, ARCH, ROBOT, PRED)
-    learning = BGSController.from_params(theta, n, ARCH, ROBOT, PRED, update_normaliser=True)
-    for c in (frozen, learning):
-        c.reset(_obs(0.0, ROBOT.home))
-    outs = {id(c): [] for c in (frozen, learning)}
-    for i in range(1, 20):
-        obs = _obs(i * DT, ROBOT.home, _ball(i * DT) if i > 4 else None)
-        for c in (frozen, learning):
-            outs[id(c)].append(c.act(obs).q)
-    # normalising statistics never change within an evaluation: both act identically
-    np.testing.assert_array_equal(np.array(outs[id(frozen)]), np.array(outs[id(learning)]))
-    delta = learning.observed_normaliser()
-    np.testing.assert_array_equal(delta.joints.count, 19)
-    np.testing.assert_array_equal(delta.ball.count, 15 * ARCH.n_pred)
-    np.testing.assert_array_equal(frozen.observed_normaliser().joints.count, 0)
-    learning.reset(_obs(0.0, ROBOT.home))
-    np.testing.assert_array_equal(learning.observed_normaliser().joints.count, 0)
 
 
 def test_from_params_rejects_a_wrong_theta_and_unknown_inference():

@@ -192,17 +192,13 @@ def test_masked_update_and_empty_stats_are_identity():
     np.testing.assert_allclose(s.m2, [8.0, 50.0])
 
 
-def test_normaliser_update_merge_and_arrays_round_trip():
-    n = nz.normaliser_init()
+def test_normaliser_arrays_round_trip():
     rng = np.random.default_rng(0)
     qs, balls = rng.normal(size=(10, 7)), rng.normal(size=(10, 16, 6))
-    for i in range(10):
-        n = nz.normaliser_update(n, qs[i], balls[i] if i % 2 == 0 else None)
+    n = nz.Normaliser(nz.stats_from_batch(qs), nz.stats_from_batch(balls[::2].reshape(-1, 6)))
     np.testing.assert_array_equal(n.joints.count, 10)
     np.testing.assert_array_equal(n.ball.count, 5 * 16)
     np.testing.assert_allclose(n.ball.mean, balls[::2].reshape(-1, 6).mean(0))
-    both = nz.normaliser_merge_all([n, n])
-    np.testing.assert_array_equal(both.joints.count, 20)
     back = nz.from_arrays(nz.to_arrays(n))
     for u, v in zip(jax.tree_util.tree_leaves(back), jax.tree_util.tree_leaves(n)):
         np.testing.assert_array_equal(u, v)

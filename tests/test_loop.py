@@ -1,13 +1,15 @@
 """The trial loop against a scripted backend and controller: latency charging, deadline misses,
-the foreground-time path, errors and faults as outcomes, and the time-limit extension for a
-ball still waiting for its hold decision."""
+the foreground-time path, errors and faults as outcomes, the time-limit extension for a ball
+still waiting for its hold decision, the wall-clock path (nothing charged, nothing replayed,
+misses from stamps) and the lifecycle's abort on every exception."""
 
 import time
 
 import numpy as np
 import pytest
 
-from harness.loop import LoopConfig, RunIdentity, run_episode, run_trial
+from harness.clock import SimulatedClock, WallClock
+from harness.loop import EpisodeResult, LoopConfig, RunIdentity, run_episode, run_trial
 from harness.protocols import CONTROL_PERIOD_S, Command, ControllerStats, GroundTruth, Observation, Outcome, ThrowSpec
 from harness.robot import load_robot
 
@@ -26,6 +28,8 @@ class ScriptedBackend:
     def __init__(self, pocket_from=np.inf, fault_at=np.inf):
         self.pocket_from, self.fault_at = pocket_from, fault_at
         self.calls: list[tuple[Command, float]] = []
+        self.aborts: list[str] = []
+        self.clock = SimulatedClock()
 
     def home(self):
         return ROBOT.home.copy()
@@ -38,13 +42,18 @@ class ScriptedBackend:
     def reset(self, throw):
         self.k = 0
         self.t = 0.0
+        self.clock.start()
         return self._obs()
 
     def step(self, command, compute_time_s=0.0):
         self.calls.append((command, compute_time_s))
         self.k += 1
         self.t = self.k * CONTROL_PERIOD_S
+        self.clock.advance_to(self.t)
         return self._obs()
+
+    def abort(self, reason):
+        self.aborts.append(reason)
 
     def ground_truth(self):
         p, r = ROBOT.fk(ROBOT.home)
@@ -94,9 +103,10 @@ def test_modelled_latency_is_charged_exactly():
 
 def test_measured_latency_charges_wall_time():
     be = ScriptedBackend()
-    _, st = run_episode(ScriptedController(sleep_s=0.003), be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.2))
+    ep = run_episode(ScriptedController(sleep_s=0.003), be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.2))
+    assert isinstance(ep, EpisodeResult)
     assert all(c >= 0.003 for _, c in be.calls)
-    assert st["deadline_misses"] == 0
+    assert ep.deadline_misses == 0 and ep.error == "" and be.aborts == []
 
 
 def test_foreground_time_is_what_is_charged():
@@ -110,11 +120,12 @@ def test_foreground_time_is_what_is_charged():
 def test_deadline_miss_holds_previous_command_for_the_overrun():
     be = ScriptedBackend()
     ctl = ScriptedController(sleep_s=2.4 * CONTROL_PERIOD_S)
-    trace, st = run_episode(ctl, be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.2))
+    ep = run_episode(ctl, be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.2))
+    trace = ep.trace
     # every call overruns by >= two whole periods: the previous command is held for each whole
     # period of the overrun, then the late command starts within the next period
-    assert st["deadline_misses"] == ctl.n
-    overruns = [int(a // CONTROL_PERIOD_S) for a in st["act_times"]]
+    assert ep.deadline_misses == ctl.n
+    overruns = [int(a // CONTROL_PERIOD_S) for a in ep.act_times_s]
     assert min(overruns) >= 2
     assert len(be.calls) == sum(o + 1 for o in overruns)
     k = 0
@@ -125,10 +136,112 @@ def test_deadline_miss_holds_previous_command_for_the_overrun():
     assert len(trace.t) == len(be.calls) + 1
 
 
-def test_controller_exception_is_a_recorded_solver_fail():
-    rec, _ = run_trial(ScriptedController(raise_at=5), ScriptedBackend(), THROW, ROBOT,
-                       LoopConfig(time_limit_s=0.3), IDENT)
+def test_controller_exception_is_a_recorded_solver_fail_and_aborts_the_backend():
+    be = ScriptedBackend()
+    rec, _ = run_trial(ScriptedController(raise_at=5), be, THROW, ROBOT, LoopConfig(time_limit_s=0.3), IDENT)
     assert rec.outcome == Outcome.SOLVER_FAIL.value and "boom" in rec.error
+    assert len(be.aborts) == 1 and "boom" in be.aborts[0]
+
+
+class FailingStepBackend(ScriptedBackend):
+    def step(self, command, compute_time_s=0.0):
+        if self.k >= 3:
+            raise ConnectionError("link lost")
+        return super().step(command, compute_time_s)
+
+
+class InterruptingController(ScriptedController):
+    def act(self, obs):
+        if self.n >= 2:
+            raise KeyboardInterrupt
+        return super().act(obs)
+
+
+def test_backend_exception_and_ctrl_c_abort_before_propagating():
+    be = FailingStepBackend()
+    with pytest.raises(ConnectionError):
+        run_episode(ScriptedController(), be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.3))
+    assert be.aborts == ["ConnectionError: link lost"]
+    be = ScriptedBackend()
+    with pytest.raises(KeyboardInterrupt):
+        run_episode(InterruptingController(), be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.3))
+    assert len(be.aborts) == 1 and be.aborts[0].startswith("KeyboardInterrupt")
+
+
+class ManualWallClock:
+    """A non-simulated clock the fake backend moves by hand (deterministic wall-clock tests)."""
+
+    simulated = False
+
+    def __init__(self):
+        self.t = 0.0
+
+    def start(self):
+        self.t = 0.0
+
+    def now(self):
+        return self.t
+
+    def sleep_until(self, t):
+        self.t = max(self.t, t)
+
+
+class WallBackend(ScriptedBackend):
+    """``step`` returns the observation at the next tick boundary after the call; the ticks in
+    ``late_calls`` are answered one or more ticks late (the controller overran in real time)."""
+
+    def __init__(self, late_ticks: dict[int, int]):
+        super().__init__()
+        self.clock = ManualWallClock()
+        self.late_ticks = late_ticks
+
+    def step(self, command, compute_time_s=0.0):
+        self.calls.append((command, compute_time_s))
+        self.k += 1 + self.late_ticks.get(len(self.calls), 0)
+        self.t = self.k * CONTROL_PERIOD_S
+        self.clock.sleep_until(self.t)
+        return self._obs()
+
+
+def test_wall_clock_charges_nothing_replays_nothing_and_counts_misses_from_stamps():
+    be = WallBackend(late_ticks={3: 1, 7: 2})  # call 3 is one tick late, call 7 two ticks late
+    ctl = ScriptedController(sleep_s=0.0)
+    ep = run_episode(ctl, be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.2, latency_mode="modelled",
+                                                          modelled_latency_s=0.5))
+    assert {c for _, c in be.calls} == {0.0}  # nothing charged, even in modelled mode
+    assert len(be.calls) == ctl.n  # one step per controller call: no replayed ticks
+    assert ep.deadline_misses == 2
+    gaps = np.diff(ep.trace.t) / CONTROL_PERIOD_S
+    assert sorted(np.round(gaps[gaps > 1.5]).tolist()) == [2.0, 3.0]
+
+
+def test_wall_clock_real_time_miss_is_counted():
+    """Real monotonic time: a backend that waits for the next tick boundary and a controller
+    that stalls for ~2.5 periods once; that call shows as a gap between stamps."""
+
+    class RealWallBackend(ScriptedBackend):
+        def __init__(self):
+            super().__init__()
+            self.clock = WallClock()
+
+        def step(self, command, compute_time_s=0.0):
+            self.calls.append((command, compute_time_s))
+            self.k = int(self.clock.now() / CONTROL_PERIOD_S) + 1
+            self.clock.sleep_until(self.k * CONTROL_PERIOD_S)
+            self.t = self.clock.now()
+            return self._obs()
+
+    class StallOnce(ScriptedController):
+        def act(self, obs):
+            if self.n == 4:
+                time.sleep(2.5 * CONTROL_PERIOD_S)
+            return super().act(obs)
+
+    be = RealWallBackend()
+    ep = run_episode(StallOnce(), be, THROW, ROBOT.fk, LoopConfig(time_limit_s=0.15))
+    assert {c for _, c in be.calls} == {0.0}
+    assert ep.deadline_misses >= 1
+    assert np.max(np.diff(ep.trace.t)) > 1.5 * CONTROL_PERIOD_S
 
 
 def test_backend_fault_outranks_controller_failure():

@@ -1,4 +1,6 @@
-"""Tests for harness.perception: measurement model, EKF, the Perception shell.
+"""Tests of the estimator seam: harness.estimation (the EKF fed Measurement(stamp, z, R)) and the
+simulated stereo rig that feeds it in sim (sim.stereo: measurement model, the StereoPerception
+shell).
 
 True flights come from harness.ball.integrate (drag + Magnus); a typical throw is the paper's
 mechanical thrower: release (3.9, 0.1, 0.35) m, (-4.5, -0.3, 5.3) m/s, lacrosse ball.
@@ -15,16 +17,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from harness.ball import GRAVITY, LACROSSE, Predictor, acceleration, integrate
-from harness.perception import (
+from harness.estimation import (
     BallKalmanFilter,
+    FilterConfig,
     Fusion,
-    Perception,
-    PerceptionConfig,
-    StereoCamera,
+    Measurement,
     drag_acceleration,
     drag_jacobian,
     propagate,
 )
+from sim.stereo import PerceptionConfig, StereoCamera, StereoPerception
 from harness.protocols import BallEstimate
 
 RATE = 125.0
@@ -76,7 +78,7 @@ def throws(n: int, seed: int) -> list[Flight]:
     return out
 
 
-def drive(per: Perception, fl: Flight, until: float, occluded=lambda t: False, rng_seed: int = 0):
+def drive(per: StereoPerception, fl: Flight, until: float, occluded=lambda t: False, rng_seed: int = 0):
     """Reset and feed frames up to ``until``; returns the list of (t, estimate at t) per frame."""
     per.reset(np.random.default_rng(rng_seed))
     out = []
@@ -94,7 +96,7 @@ def truth_at(fl: Flight, stamp: float) -> tuple[np.ndarray, np.ndarray]:
     return fl.p[k], fl.v[k]
 
 
-def catch_error(per: Perception, pred: Predictor, fl: Flight, delta: float, seed: int) -> float:
+def catch_error(per: StereoPerception, pred: Predictor, fl: Flight, delta: float, seed: int) -> float:
     t_q = fl.t_c - delta
     drive(per, fl, t_q, rng_seed=seed)
     est = per.estimate(t_q)
@@ -232,7 +234,7 @@ def test_propagate_mean_matches_integrate_and_covariance_grows():
 
 def test_a_noise_off_converges_to_truth(typical):
     """(a) exact measurements: < 1 mm and < 1 cm/s at every frame after 0.2 s (spin unmodelled)."""
-    per = Perception(PerceptionConfig(**QUIET), LACROSSE)
+    per = StereoPerception(PerceptionConfig(**QUIET), LACROSSE)
     n_checked = 0
     for t, est in drive(per, typical, typical.t_c):
         if t <= 0.2 or est is None:
@@ -247,7 +249,7 @@ def test_a_noise_off_converges_to_truth(typical):
 
 
 def test_b_perfect_mode_is_exact(typical):
-    per = Perception(PerceptionConfig(perfect=True), LACROSSE)
+    per = StereoPerception(PerceptionConfig(perfect=True), LACROSSE)
     per.reset(np.random.default_rng(0))
     assert per.estimate(0.5) is None
     for k in range(40):
@@ -262,7 +264,7 @@ def test_b_perfect_mode_is_exact(typical):
 
 def test_latency_and_initialisation(typical):
     cfg = PerceptionConfig(**QUIET, latency_s=0.006)
-    per = Perception(cfg, LACROSSE)
+    per = StereoPerception(cfg, LACROSSE)
     per.reset(np.random.default_rng(0))
     for k in range(3):
         per.capture(typical.t[k], typical.p[k], typical.v[k], False)
@@ -277,13 +279,13 @@ def test_latency_and_initialisation(typical):
 
 
 def test_frame_times_grid():
-    per = Perception(PerceptionConfig(), LACROSSE)
+    per = StereoPerception(PerceptionConfig(), LACROSSE)
     ft = per.frame_times(0.0, 0.04)
     np.testing.assert_allclose(ft, [0.008, 0.016, 0.024, 0.032, 0.040])
     np.testing.assert_allclose(per.frame_times(0.008, 0.02), [0.016])
     assert per.frame_times(0.009, 0.015).size == 0
     np.testing.assert_allclose(per.frame_times(-0.01, 0.0), [-0.008, 0.0])
-    per_r = Perception(PerceptionConfig(random_phase=True), LACROSSE)
+    per_r = StereoPerception(PerceptionConfig(random_phase=True), LACROSSE)
     per_r.reset(np.random.default_rng(4))
     ft = per_r.frame_times(0.0, 1.0)
     np.testing.assert_allclose(np.diff(ft), DT)
@@ -292,7 +294,7 @@ def test_frame_times_grid():
 
 def test_c_catch_error_shrinks_as_the_catch_approaches(fifty):
     """(c) noise on: mean catch-point error shrinks over delta = 0.5, 0.3, 0.15 s (50 throws)."""
-    per = Perception(PerceptionConfig(), LACROSSE)
+    per = StereoPerception(PerceptionConfig(), LACROSSE)
     pred = Predictor("drag", LACROSSE)
     errs = np.array(
         [[catch_error(per, pred, fl, d, seed=i) for d in (0.5, 0.3, 0.15)] for i, fl in enumerate(fifty)]
@@ -304,8 +306,8 @@ def test_c_catch_error_shrinks_as_the_catch_approaches(fifty):
 
 def test_e_drag_filter_beats_ballistic_at_half_a_second(fifty):
     """(e) parameters.md: a drag model halves the catch-point error 0.5 s out (same measurements)."""
-    drag = Perception(PerceptionConfig(filter_model="drag"), LACROSSE)
-    ball = Perception(PerceptionConfig(filter_model="ballistic"), LACROSSE)
+    drag = StereoPerception(PerceptionConfig(filter_model="drag"), LACROSSE)
+    ball = StereoPerception(PerceptionConfig(filter_model="ballistic"), LACROSSE)
     e_drag = [catch_error(drag, Predictor("drag", LACROSSE), fl, 0.5, seed=i) for i, fl in enumerate(fifty)]
     e_ball = [catch_error(ball, Predictor("ballistic", LACROSSE), fl, 0.5, seed=i) for i, fl in enumerate(fifty)]
     ratio = np.mean(e_drag) / np.mean(e_ball)
@@ -320,7 +322,7 @@ def test_d_outliers_are_rejected_by_the_gate(typical):
     injected = rejected = gated = 0
     err, err_clean = [], []
     for seed in range(10):
-        per = Perception(cfg, LACROSSE)
+        per = StereoPerception(cfg, LACROSSE)
         drive(per, typical, typical.t_c - 0.1, rng_seed=seed)
         est = per.estimate(typical.t_c)  # flush the frames still in flight
         s = per.stats()
@@ -329,7 +331,7 @@ def test_d_outliers_are_rejected_by_the_gate(typical):
         gated += s.gated
         assert s.reinits == 0
         err.append(np.linalg.norm(est.position - truth_at(typical, est.stamp)[0]))
-        clean = Perception(clean_cfg, LACROSSE)
+        clean = StereoPerception(clean_cfg, LACROSSE)
         drive(clean, typical, typical.t_c - 0.1, rng_seed=seed)
         est_c = clean.estimate(typical.t_c)
         err_clean.append(np.linalg.norm(est_c.position - truth_at(typical, est_c.stamp)[0]))
@@ -343,19 +345,19 @@ def test_gate_rejects_a_single_jump_and_counts_it(typical):
     f = BallKalmanFilter(LACROSSE)
     r = np.eye(3) * 1e-5
     for k in range(30):
-        f.update(typical.t[k], typical.p[k], r)
+        f.update(Measurement(typical.t[k], typical.p[k], r))
     before = f.estimate()
-    assert f.update(typical.t[30], typical.p[30] + [0.0, 0.1, 0.0], r) is Fusion.REJECTED
+    assert f.update(Measurement(typical.t[30], typical.p[30] + [0.0, 0.1, 0.0], r)) is Fusion.REJECTED
     assert f.n_rejected == 1 and f.estimate().stamp == before.stamp
-    assert f.update(typical.t[31], typical.p[31], r) is Fusion.ACCEPTED
+    assert f.update(Measurement(typical.t[31], typical.p[31], r)) is Fusion.ACCEPTED
 
 
 def test_lost_track_reinitialises(typical):
     """A sudden jump of the true path (bounce, catch) is re-acquired after max_rejects frames."""
-    f = BallKalmanFilter(LACROSSE, max_rejects=5)
+    f = BallKalmanFilter(LACROSSE, FilterConfig(max_rejects=5))
     r = np.eye(3) * 1e-6
     shift = np.array([0.0, 0.5, 0.0])
-    results = [f.update(typical.t[k], typical.p[k] + (shift if k >= 30 else 0.0), r) for k in range(60)]
+    results = [f.update(Measurement(typical.t[k], typical.p[k] + (shift if k >= 30 else 0.0), r)) for k in range(60)]
     assert results[30:34] == [Fusion.REJECTED] * 4 and results[34] is Fusion.REINITIALISED
     assert f.n_reinit == 1
     est = f.estimate()
@@ -366,14 +368,14 @@ def test_out_of_order_measurements_are_dropped_as_stale(typical):
     f = BallKalmanFilter(LACROSSE)
     r = np.eye(3) * 1e-5
     for k in (0, 1, 2, 4):
-        f.update(typical.t[k], typical.p[k], r)
-    assert f.update(typical.t[3], typical.p[3], r) is Fusion.STALE
-    assert f.update(typical.t[4], typical.p[4], r) is Fusion.STALE  # duplicate stamp
+        f.update(Measurement(typical.t[k], typical.p[k], r))
+    assert f.update(Measurement(typical.t[3], typical.p[3], r)) is Fusion.STALE
+    assert f.update(Measurement(typical.t[4], typical.p[4], r)) is Fusion.STALE  # duplicate stamp
     assert f.n_stale == 2 and f.estimate().stamp == typical.t[4]
     # in the shell: jitter larger than a frame reorders arrivals; batches are sorted by capture
     # time, stragglers across estimate calls are dropped, and the track is still good
     cfg = PerceptionConfig(**QUIET, latency_jitter_s=0.02)
-    per = Perception(cfg, LACROSSE)
+    per = StereoPerception(cfg, LACROSSE)
     last = drive(per, typical, 0.6)[-1][1]
     per.estimate(10.0)  # flush what is still in flight
     s = per.stats()
@@ -383,7 +385,7 @@ def test_out_of_order_measurements_are_dropped_as_stale(typical):
 
 
 def test_occlusion_holds_the_estimate_and_counts(typical):
-    per = Perception(PerceptionConfig(dropout_prob=0.0, outlier_prob=0.0), LACROSSE)
+    per = StereoPerception(PerceptionConfig(dropout_prob=0.0, outlier_prob=0.0), LACROSSE)
     t_occ = typical.t_c - 0.12
     out = drive(per, typical, typical.t_c, occluded=lambda t: t > t_occ)
     s = per.stats()
@@ -395,8 +397,8 @@ def test_occlusion_holds_the_estimate_and_counts(typical):
 
 def test_random_streams_are_aligned_across_configurations(typical):
     """Occluding some frames does not change the noise on the others (paired comparisons)."""
-    a = Perception(PerceptionConfig(latency_s=0.0), LACROSSE)
-    b = Perception(PerceptionConfig(latency_s=0.0), LACROSSE)
+    a = StereoPerception(PerceptionConfig(latency_s=0.0), LACROSSE)
+    b = StereoPerception(PerceptionConfig(latency_s=0.0), LACROSSE)
     a.reset(np.random.default_rng(9))
     b.reset(np.random.default_rng(9))
     za, zb = {}, {}
@@ -404,9 +406,34 @@ def test_random_streams_are_aligned_across_configurations(typical):
         a.capture(typical.t[k], typical.p[k], typical.v[k], False)
         b.capture(typical.t[k], typical.p[k], typical.v[k], 10 <= k < 20)
     for per, z in ((a, za), (b, zb)):
-        for _, stamp, _, meas, _ in per._pending:
-            z[stamp] = meas
+        for _, _, m in per._pending:
+            z[m.stamp] = m.z
     shared = sorted(set(za) & set(zb))
     assert len(shared) >= 25
     for stamp in shared:
         np.testing.assert_array_equal(za[stamp], zb[stamp])
+
+
+def test_measurement_interface_validates_shapes_and_stamp():
+    """The estimator takes Measurement(stamp, z (3,), R (3, 3)) from any source; bad ones fail
+    loudly before they reach the filter."""
+    Measurement(0.1, np.zeros(3), np.eye(3))
+    with pytest.raises(ValueError, match="z must be"):
+        Measurement(0.1, np.zeros(2), np.eye(3))
+    with pytest.raises(ValueError, match="R"):
+        Measurement(0.1, np.zeros(3), np.eye(2))
+    with pytest.raises(ValueError, match="stamp"):
+        Measurement(float("nan"), np.zeros(3), np.eye(3))
+    with pytest.raises(ValueError, match="filter model"):
+        FilterConfig(model="kalman")
+    with pytest.raises(ValueError, match="frame_period_s"):
+        BallKalmanFilter(LACROSSE, FilterConfig(), frame_period_s=0.0)
+
+
+def test_rig_filter_settings_come_from_the_estimator_defaults():
+    """backend.perception.* keeps its keys; their defaults are the estimator's (one source)."""
+    cfg, filt = PerceptionConfig(), FilterConfig()
+    assert (cfg.filter_model, cfg.process_accel_sigma, cfg.gate_chi2, cfg.init_frames, cfg.max_rejects) == (
+        filt.model, filt.process_accel_sigma, filt.gate_chi2, filt.init_frames, filt.max_rejects)
+    f = PerceptionConfig(max_rejects=7, rate_hz=250.0).make_filter(LACROSSE)
+    assert f.max_rejects == 7 and f.max_dt == pytest.approx(1 / 250.0)

@@ -466,7 +466,7 @@ def test_training_log_reader_and_errors(tmp_path):
 def test_render_trace_gif_20_ticks(tmp_path):
     import imageio.v2 as imageio
 
-    from reports.render import render_trace_gif
+    from sim.render import render_trace_gif
 
     rec = make_record("sqp", "mechanical", "sim", 0, 0)
     path = render_trace_gif(make_trace(rec, ticks=20), tmp_path / "replay.gif", title="sqp caught")

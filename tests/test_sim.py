@@ -1,7 +1,7 @@
 """PyBullet backend: physics sanity (issue: sim world, item 7) and the Backend contract."""
 
 import numpy as np
-import pybullet as p
+import pybullet as pb
 import pytest
 
 from harness.ball import LACROSSE
@@ -9,8 +9,9 @@ from harness.protocols import CONTROL_PERIOD_S, Command
 from harness.robot import load_robot
 from harness.throws import ThrowerConfig, make_ledger
 from sim.backend import PyBulletBackend, SimConfig
+from sim.stereo import PerceptionConfig
 
-PERFECT = dict(perception=__import__("harness.perception", fromlist=["PerceptionConfig"]).PerceptionConfig(perfect=True))
+PERFECT = dict(perception=PerceptionConfig(perfect=True))
 
 
 @pytest.fixture(scope="module")
@@ -94,13 +95,13 @@ def test_floor_rebound_height(backend, robot):
     backend.reset(th)
     ball, c = backend._ball_id, backend.client
     h0 = 1.0
-    p.resetBasePositionAndOrientation(ball, [2.0, 0.0, h0 + LACROSSE.radius_m], [0, 0, 0, 1], physicsClientId=c)
-    p.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+    pb.resetBasePositionAndOrientation(ball, [2.0, 0.0, h0 + LACROSSE.radius_m], [0, 0, 0, 1], physicsClientId=c)
+    pb.resetBaseVelocity(ball, [0, 0, 0], [0, 0, 0], physicsClientId=c)
     zs, went_down = [], False
     for _ in range(int(1.5 / backend.dt)):
         backend._physics_step()
-        z = p.getBasePositionAndOrientation(ball, physicsClientId=c)[0][2]
-        v = p.getBaseVelocity(ball, physicsClientId=c)[0][2]
+        z = pb.getBasePositionAndOrientation(ball, physicsClientId=c)[0][2]
+        v = pb.getBaseVelocity(ball, physicsClientId=c)[0][2]
         went_down |= v < -1.0
         if went_down and v > 0:
             zs.append(z)

@@ -11,10 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ca = pytest.importorskip("casadi")
+import casadi as ca
 
 from controllers.sqp import SQPConfig, SQPController
-from controllers.sqp.cradle import Cradle, CradleLimits, CradleParams, cradle_step
 from controllers.sqp.problem import (
     LAYOUT,
     N_Q,
@@ -30,6 +29,8 @@ from controllers.sqp.problem import (
 )
 from controllers.sqp.solver import CatchPlanner, CatchSolver, SolverOptions, SolveStatus
 from harness.ball import Predictor, ballistic
+from harness.cradle import Cradle, CradleParams, desired_twist
+from harness.limits import JointLimits
 from harness.protocols import CONTROL_PERIOD_S, BallEstimate, Controller, Observation
 from harness.robot import load_robot
 
@@ -312,7 +313,7 @@ def _run(ctrl, p0, v0, robot, t_end=1.4, seed=0, noise=True, hook=None):
 
 @pytest.fixture(scope="module")
 def controller(robot):
-    c = SQPController(robot=robot, predictor=Predictor("ballistic"))
+    c = SQPController(SQPConfig(), robot=robot, predictor=Predictor("ballistic"))
     yield c
     c.close()
 
@@ -402,7 +403,8 @@ def test_no_plan_ever_is_failed(robot, controller):
 
 
 def test_thread_mode_measured_latency(robot):
-    c = SQPController(robot=robot, predictor=Predictor("ballistic"), async_mode="thread", latency_mode="measured", plan_lookahead_s=0.05, replan_stop_s=0.1)
+    cfg = SQPConfig(async_mode="thread", latency_mode="measured", plan_lookahead_s=0.05, replan_stop_s=0.1)
+    c = SQPController(cfg, robot=robot, predictor=Predictor("ballistic"))
     try:
         import time as _time
 
@@ -426,8 +428,8 @@ def test_thread_mode_measured_latency(robot):
 def test_cradle_brakes_before_a_limit_within_acceleration_limits(robot):
     """Started with a3 racing toward its upper limit (the hand-lob case that used to hit the
     limit at speed), the cradle brakes in time: no position or acceleration limit is broken."""
-    params = CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5)
-    limits = CradleLimits.from_robot(robot)
+    params = CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5, damping=0.05)
+    limits = JointLimits.from_robot(robot)
     q0 = np.asarray(robot.home, float).copy()
     qd0 = np.zeros(N_Q)
     q0[3], qd0[3] = robot.q_max[3] - 0.06, 1.4  # stopping distance 1.4^2 / 40 = 0.049 rad
@@ -436,9 +438,10 @@ def test_cradle_brakes_before_a_limit_within_acceleration_limits(robot):
     T = CONTROL_PERIOD_S
     prev_qd = qd0
     for k in range(1, int(1.0 / T)):
-        q, qd = cr.advance(k * T)
+        cmd = cr.advance(k * T)
+        q, qd = cmd.q, cmd.qd
         assert np.all(q <= robot.q_max + 1e-12) and np.all(q >= robot.q_min - 1e-12)
-        assert np.all(np.abs(qd - prev_qd) / T <= limits.qdd_a * (1 + 1e-9) + 1e-9), k
+        assert np.all(np.abs(qd - prev_qd) / T <= limits.qdd_max * (1 + 1e-9) + 1e-9), k
         prev_qd = qd
 
 
@@ -447,14 +450,15 @@ def test_cradle_brings_head_to_rest_net_up(robot, planner):
     best, _ = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)
     plan = best.plan
     q_f, qd_f = decode(plan, plan.t_f)
-    params = CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5)
-    limits = CradleLimits.from_robot(robot)
+    params = CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5, damping=0.05)
+    limits = JointLimits.from_robot(robot)
     cr = Cradle(robot, params, limits)
     cr.start(plan.t_f, q_f, qd_f)
     T = CONTROL_PERIOD_S
     qs, qds = [], []
     for k in range(1, int(2.0 / T)):
-        q, qd = cr.advance(plan.t_f + k * T)
+        cmd = cr.advance(plan.t_f + k * T)
+        q, qd = cmd.q, cmd.qd
         qs.append(q)
         qds.append(qd)
     q, qd = qs[-1], qds[-1]
@@ -465,7 +469,7 @@ def test_cradle_brings_head_to_rest_net_up(robot, planner):
     Q, QD = np.array(qs), np.array(qds)
     assert np.all(Q <= robot.q_max + 1e-12) and np.all(Q >= robot.q_min - 1e-12)
     assert np.all(np.abs(QD) <= robot.qd_max + 1e-12)
-    assert np.all(np.abs(np.diff(QD, axis=0)) <= limits.qdd_a * T + 1e-9)
+    assert np.all(np.abs(np.diff(QD, axis=0)) <= limits.qdd_max * T + 1e-9)
     # early in t_s the head is driven toward v_c along its pocket normal (scooping)
     def along_y(q, qd):
         v, _ = robot.head_velocity(q, qd)
@@ -477,9 +481,7 @@ def test_cradle_brings_head_to_rest_net_up(robot, planner):
 def test_cradle_sign_convention(robot):
     """w_d = -pi (y x e3) turns y toward -e3 (a pure-kinematics check of the paper's law)."""
     y = np.array([-0.8, 0.0, -0.6])
-    from controllers.sqp.cradle import desired_twist
-
-    _, w = desired_twist(y, 0.0, 0.0, CradleParams())
+    _, w = desired_twist(y, 0.0, 0.0, CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5, damping=0.05))
     dy = np.cross(w, y)
     assert dy @ np.array([0.0, 0.0, -1.0]) > 0
 
@@ -489,21 +491,28 @@ def test_cradle_sign_convention(robot):
 # ----------------------------------------------------------------------------------------------
 
 
-def test_config_matches_constructor_and_yaml():
+def test_defaults_have_one_source():
+    """SQPConfig is the one source: the YAML sets no value (it documents every key), and the
+    problem / solver / planner / cradle parameters the controller builds equal the defaults
+    those classes take from SQPConfig."""
     import yaml
 
-    sig = inspect.signature(SQPController.__init__).parameters
-    fields = {f.name: f.default for f in dataclasses.fields(SQPConfig)}
-    for name, default in fields.items():
-        assert name in sig, name
-        assert sig[name].default == default, name
-    extra = set(sig) - set(fields) - {"self"}
-    assert extra == {"robot", "predictor"}
-    data = yaml.safe_load((ROOT / "conf" / "controller" / "sqp.yaml").read_text())
-    assert data["_target_"] == "controllers.sqp.SQPController"
-    keys = set(data) - {"_target_", "defaults"}
-    assert keys == set(fields)
-    SQPConfig(**{k: data[k] for k in keys})  # the yaml validates
+    from controllers.sqp.controller import cradle_params, problem_spec, solver_options
+    from controllers.sqp.solver import PlannerOptions
+
+    fields = [f.name for f in dataclasses.fields(SQPConfig)]
+    text = (ROOT / "conf" / "controller" / "sqp.yaml").read_text()
+    data = yaml.safe_load(text)
+    assert set(data) == {"defaults", "name"}, set(data)
+    undocumented = [f for f in fields if f not in text]
+    assert not undocumented, undocumented
+    cfg = SQPConfig()
+    assert problem_spec(cfg) == ProblemSpec()
+    assert dataclasses.replace(solver_options(dataclasses.replace(cfg, latency_mode="measured")), max_wall_s=0.05) == SolverOptions()
+    assert solver_options(cfg).max_wall_s == math.inf  # modelled latency: no wall cap
+    assert PlannerOptions().mode_offset_m == cfg.mode_offset_m
+    assert cradle_params(cfg).t_s == cfg.cradle_t_s and cradle_params(cfg).v_c == cfg.v_c
+    assert list(inspect.signature(SQPController.__init__).parameters) == ["self", "config", "robot", "predictor"]
 
 
 @pytest.mark.parametrize(
@@ -537,7 +546,7 @@ def test_three_stage_first_plan_vs_ipopt(robot):
 
 
 def test_controller_with_drag_predictor(robot):
-    c = SQPController(robot=robot, predictor=Predictor("drag"), replan_period_s=0.04)
+    c = SQPController(SQPConfig(replan_period_s=0.04), robot=robot, predictor=Predictor("drag"))
     try:
         _run(c, *throw(0.0, 0.3), robot, t_end=1.0)
         st = c.stats()

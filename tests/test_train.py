@@ -202,7 +202,6 @@ def test_pretrain_rollout_runs_the_controller_integration():
 
 
 def test_ray_workers_need_ray_or_say_so():
-    pytest.importorskip("jax")
     try:
         import ray  # noqa: F401
     except ImportError:

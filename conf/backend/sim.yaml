@@ -1,6 +1,6 @@
 # PyBullet backend (sim/backend.py). DIRECT mode unless gui=true.
 defaults:
-  - base_sim
+  - /_schema/backend/sim@_here_
   - _self_
 name: sim
 physics_rate_hz: 600.0      # whole multiple of the 75 Hz control rate (600 or 900)

@@ -3,7 +3,7 @@
 # drives, a livelier net and noisier, later perception. Every value is an assumption (no public
 # figure); sweep them. Use: python -m harness controller=bgs backend=sim_shifted
 defaults:
-  - base_sim
+  - /_schema/backend/sim@_here_
   - _self_
 name: sim_shifted
 physics_rate_hz: 600.0

@@ -1,6 +1,6 @@
 # Lacrosse ball (parameters.md): 62.7-64.7 mm, 140-149 g, C_D ~0.47-0.5, restitution 0.77-0.84.
 defaults:
-  - base_ball
+  - /_schema/ball@_here_
   - _self_
 name: lacrosse
 mass_kg: 0.145

@@ -1,6 +1,6 @@
 # Tennis ball (parameters.md): 65.4-68.6 mm, 56-59.4 g, C_D 0.507 +- 0.024 free flight, e 0.73-0.76.
 defaults:
-  - base_ball
+  - /_schema/ball@_here_
   - _self_
 name: tennis
 mass_kg: 0.058

@@ -2,9 +2,8 @@
 # Schema: controllers.bgs.BGSControllerConfig (validate() names controller.<field>).
 # The composition root adds robot=load_robot() and predictor=Predictor(...) when instantiating.
 defaults:
-  - base_bgs
+  - /_schema/controller/bgs@_here_
   - _self_
-_target_: controllers.bgs.BGSController
 name: bgs
 checkpoint: controllers/bgs/checkpoints/bgs_sim.npz  # written by BGS training
 n_hist: 8                 # joint-position history (75 Hz ticks)
@@ -17,4 +16,3 @@ hidden: 16
 qd_scale: 1.0             # tanh output spans ±qd_scale·qd_max
 obs_clip: 5.0             # normalised inputs clipped to ±obs_clip
 inference: numpy          # numpy | jax (same numbers; numpy is faster per action)
-update_normaliser: false  # frozen statistics for evaluation

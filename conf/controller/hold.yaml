@@ -1,5 +1,5 @@
 # Baseline: hold the home pose for the whole trial.
 defaults:
-  - base_hold
+  - /_schema/controller/hold@_here_
   - _self_
 name: hold

@@ -2,7 +2,7 @@
 # else as mechanical.yaml. With the same elevation the ball arrives higher: it crosses
 # x = 0.3 m at ~1.50 m (~5.35 m/s, ~0.85 s to x = 0), still in reach.
 defaults:
-  - base_thrower
+  - /_schema/thrower@_here_
   - _self_
 name: fast
 release_distance_m: 3.9

@@ -13,7 +13,7 @@
 # - Spin: 8 +- 5 rev/s of mostly backspin, axis rolled by 30 deg (side spin): a hand imparts
 #   more, and less regular, spin than the wheels.
 defaults:
-  - base_thrower
+  - /_schema/thrower@_here_
   - _self_
 name: hand_lob
 release_distance_m: 3.9

@@ -6,7 +6,7 @@
 # ~0.81 s (~0.88 s to x = 0); release noise (1 cm, 0.05 m/s, 0.4 deg, 0.3 deg) of a machine;
 # ~5 rev/s backspin from the wheels.
 defaults:
-  - base_thrower
+  - /_schema/thrower@_here_
   - _self_
 name: mechanical
 release_distance_m: 3.9

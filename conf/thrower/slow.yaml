@@ -2,7 +2,7 @@
 # else as mechanical.yaml. With the same elevation the ball flies longer and arrives lower and
 # faster: it crosses x = 0.3 m at ~0.56 m (~6.0 m/s, ~0.97 s to x = 0), still in reach.
 defaults:
-  - base_thrower
+  - /_schema/thrower@_here_
   - _self_
 name: slow
 release_distance_m: 3.9

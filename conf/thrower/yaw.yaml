@@ -5,7 +5,7 @@
 # Note: every yaw_deg shares the thrower name "yaw", so trial i uses the same random draws at
 # every angle (paired across the sweep); records must key on yaw_deg too.
 defaults:
-  - base_thrower
+  - /_schema/thrower@_here_
   - _self_
 name: yaw
 release_distance_m: 3.9

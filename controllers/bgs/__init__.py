@@ -1,15 +1,18 @@
-"""Blackbox Gradient Sensing agent: two-tower CNN policy, BGS optimiser, rewards, controller.
+"""Blackbox Gradient Sensing agent: two-tower CNN policy, its controller and pre-training.
 
 * :mod:`.policy` — the 3,255-parameter network (pure JAX) and its numpy inference twin;
-* :mod:`.normaliser` — running observation statistics (Welford/Chan, mergeable);
-* :mod:`.optimizer` — BGS ask/tell (antithetic, orthogonal, top-k, SGD/Adam);
-* :mod:`.rewards` — sim and real episode rewards over an ``EpisodeTrace``;
-* :mod:`.controller` — :class:`BGSController` (75 Hz adapter) and atomic checkpoints.
+* :mod:`.normaliser` — running observation statistics (Welford/Chan);
+* :mod:`.controller` — :class:`BGSController` (75 Hz adapter) and atomic checkpoints;
+* :mod:`.pretrain` — batched JAX kinematic pre-training.
 
-The composition root builds the controller from ``conf/controller/bgs.yaml``
-(``_target_: controllers.bgs.BGSController``, schema :class:`BGSControllerConfig`) and passes
-``robot=load_robot()`` and ``predictor=Predictor(...)``. A relative checkpoint path is read
-from the working directory, else from the repository root.
+Framework pieces it uses (shared with any other learned controller or tuner): observation
+assembly (:mod:`harness.policy_inputs`), joint limits and their integration
+(:mod:`harness.limits`), episode rewards (:mod:`harness.rewards`).
+
+Entry point ``agile_catching.plugins: bgs`` (pyproject.toml) -> :func:`register`: the composition
+root builds :class:`BGSController` from ``conf/controller/bgs.yaml`` (schema
+:class:`BGSControllerConfig`) and passes ``robot`` and ``predictor``. A relative checkpoint path
+is read from the working directory, else from the repository root.
 """
 
 from __future__ import annotations
@@ -18,31 +21,29 @@ from dataclasses import dataclass
 
 from controllers.bgs.controller import INFERENCE, BGSController, Checkpoint, load_checkpoint, save_checkpoint
 from controllers.bgs.policy import PolicyArch
+from harness.plugins import CONTROLLER, Registry
 
 DEFAULT_CHECKPOINT = "controllers/bgs/checkpoints/bgs_sim.npz"
+_ARCH = PolicyArch()  # the one source of the architecture's defaults
 
 
 @dataclass(frozen=True)
 class BGSControllerConfig:
-    """Hydra schema of ``controller=bgs`` (every constructor argument but ``robot``/``predictor``).
-
-    Registered by ``harness.config`` as ``base_bgs`` (which adds ``_target_``); the composition
-    root passes each field as a keyword argument to :class:`BGSController`.
-    """
+    """Hydra schema of ``controller=bgs``: the checkpoint, its architecture (defaults:
+    :class:`PolicyArch`'s) and the inference engine. Registered by :func:`register`."""
 
     name: str = "bgs"
     checkpoint: str = DEFAULT_CHECKPOINT
-    n_hist: int = 8
-    n_pred: int = 16
-    pred_horizon_s: float = 1.0
-    hist_channels: tuple[int, ...] = (8, 8)
-    ball_channels: tuple[int, ...] = (16, 8)
-    kernel_size: int = 3
-    hidden: int = 16
-    qd_scale: float = 1.0
-    obs_clip: float = 5.0
+    n_hist: int = _ARCH.n_hist
+    n_pred: int = _ARCH.n_pred
+    pred_horizon_s: float = _ARCH.pred_horizon_s
+    hist_channels: tuple[int, ...] = _ARCH.hist_channels
+    ball_channels: tuple[int, ...] = _ARCH.ball_channels
+    kernel_size: int = _ARCH.kernel_size
+    hidden: int = _ARCH.hidden
+    qd_scale: float = _ARCH.qd_scale
+    obs_clip: float = _ARCH.obs_clip
     inference: str = "numpy"  # "numpy" | "jax"
-    update_normaliser: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "hist_channels", tuple(int(c) for c in self.hist_channels))
@@ -70,11 +71,17 @@ class BGSControllerConfig:
         self.arch().validate(prefix="controller")
 
 
+def register(registry: Registry) -> None:
+    """Add ``controller=bgs`` (schema :class:`BGSControllerConfig`)."""
+    registry.add(CONTROLLER, "bgs", target="controllers.bgs.BGSController", schema=BGSControllerConfig)
+
+
 __all__ = [
     "BGSController",
     "BGSControllerConfig",
     "Checkpoint",
     "PolicyArch",
     "load_checkpoint",
+    "register",
     "save_checkpoint",
 ]

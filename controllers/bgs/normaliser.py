@@ -5,15 +5,11 @@ channels for the history tower and 6 ball channels (p, v) for the prediction tow
 time keeps the convolutions' weight sharing meaningful (every time row is scaled alike).
 
 * :class:`RunningStats` holds per-feature (count, mean, M2). :func:`stats_update` folds a batch in
-  with the Welford/Chan update; :func:`stats_merge` combines two workers' statistics exactly
-  (associative and commutative, so a trainer can merge per-worker deltas in any order).
-* The controller updates only while training (``update_normaliser=True``), accumulating a
-  per-episode delta from zero that the trainer merges into the global statistics; during
-  evaluation the statistics are frozen.
-* Joint stats take one row per tick (the newest ``q``; the history rows are lagged copies).
-  Ball stats take the ``n_pred`` predicted rows of every tick that has a ball estimate; ticks
-  without a ball are not counted (see :mod:`controllers.bgs.controller` for what the policy
-  sees then).
+  with the Welford/Chan update; :func:`stats_merge` combines two sample sets' statistics exactly
+  (associative and commutative).
+* A policy's statistics are fixed for a training run (from the kinematic pre-training's
+  :func:`controllers.bgs.pretrain.default_normaliser`, or the initial checkpoint) and stored in
+  its checkpoint; the controller applies them frozen (:mod:`harness.policy_inputs`).
 * Empty statistics (count < 2) normalise with mean 0, std 1; std is floored at ``std_floor``.
 """
 
@@ -23,7 +19,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from controllers.bgs.policy import N_BALL_FEATURES, N_JOINTS
+from harness.policy_inputs import N_BALL_FEATURES
+from harness.protocols import N_JOINTS
 
 STD_FLOOR = 1e-3
 
@@ -86,24 +83,6 @@ class Normaliser(NamedTuple):
 
 def normaliser_init() -> Normaliser:
     return Normaliser(stats_init(N_JOINTS), stats_init(N_BALL_FEATURES))
-
-
-def normaliser_update(n: Normaliser, q: np.ndarray, ball_rows: np.ndarray | None) -> Normaliser:
-    """One tick: the current joint positions (7,) and, if there is a ball, its (n_pred, 6) rows."""
-    joints = stats_update(n.joints, np.asarray(q, dtype=float)[None, :])
-    ball = n.ball if ball_rows is None else stats_update(n.ball, ball_rows)
-    return Normaliser(joints, ball)
-
-
-def normaliser_merge(a: Normaliser, b: Normaliser) -> Normaliser:
-    return Normaliser(stats_merge(a.joints, b.joints), stats_merge(a.ball, b.ball))
-
-
-def normaliser_merge_all(items: list[Normaliser]) -> Normaliser:
-    out = normaliser_init()
-    for item in items:
-        out = normaliser_merge(out, item)
-    return out
 
 
 def normalise(x: np.ndarray, mean: np.ndarray, std: np.ndarray, clip: float) -> np.ndarray:

@@ -47,8 +47,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
-N_JOINTS = 7
-N_BALL_FEATURES = 6  # predicted position (3) + velocity (3)
+from harness.policy_inputs import N_BALL_FEATURES
+from harness.protocols import N_JOINTS
+
 
 Params = dict[str, Any]
 

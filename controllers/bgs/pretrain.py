@@ -13,11 +13,11 @@ The model (one 75 Hz tick = one ``lax.scan`` step; tick 0 is the t = 0 observati
 :func:`harness.loop.run_episode`):
 
 * **robot** — kinematic. The policy's q̇ is clipped, acceleration-limited and integrated into
-  q_cmd exactly as ``BGSController._integrate`` does; the measured joints follow the command
+  q_cmd exactly as ``harness.limits.integrate_velocity`` does; the measured joints follow the command
   through a first-order lag ``q ← q + track_alpha (q_cmd − q)`` per tick (``track_alpha=1``:
   exact tracking; PyBullet's PD at the default gains lags about a tick, see
-  ``tests/test_train.py``). Head pose = the URDF chain (:func:`harness.robot._chain` with
-  ``jax.numpy``), the same code as ``RobotModel.fk``.
+  ``tests/test_train.py``). Head pose = the URDF chain (``RobotModel.head_pose_scalars``
+  with ``jax.numpy``), the same code as ``RobotModel.fk``.
 * **ball** — the true flight of each ledger throw (gravity + drag + Magnus, RK4 at 600 Hz with
   :func:`harness.ball.rk4_step`, batched in numpy once), sampled on the tick grid.
 * **perception** — no track before ``first_estimate_s`` (the policy then sees the normalised
@@ -52,11 +52,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from controllers.bgs import normaliser as nz
-from controllers.bgs.limits import JointLimits
 from controllers.bgs.policy import PolicyArch, apply, params_from_flat, unraveler
 from harness.ball import GRAVITY, BallParams, rk4_step
+from harness.limits import JointLimits
 from harness.protocols import CONTROL_PERIOD_S
-from harness.robot import _chain
 
 METHODS = ("es", "grad")
 
@@ -109,12 +108,11 @@ class PretrainConfig:
 
 def make_fk(robot):
     """jnp FK q (7,) -> (p (3,), R (3, 3) columns = head x, y, z), the URDF chain of ``robot``."""
-    steps = robot._steps
 
     def fk(q):
-        p, cols, _ = _chain([q[i] for i in range(7)], steps, jnp)
-        P = jnp.stack([jnp.asarray(x, q.dtype) * jnp.ones((), q.dtype) for x in p])
-        R = jnp.stack([jnp.stack([jnp.asarray(x, q.dtype) * jnp.ones((), q.dtype) for x in c]) for c in cols], axis=1)
+        pose = robot.head_pose_scalars([q[i] for i in range(7)], jnp)
+        P = jnp.stack([jnp.asarray(x, q.dtype) * jnp.ones((), q.dtype) for x in pose.position])
+        R = jnp.stack([jnp.stack([jnp.asarray(x, q.dtype) * jnp.ones((), q.dtype) for x in c]) for c in pose.columns], axis=1)
         return P, R
 
     return fk

@@ -1,15 +1,29 @@
-"""SQP catching controller (paper Secs. 2-3): problem, solvers, asynchronous planner, cradle.
+"""SQP catching controller (paper Secs. 2-3): problem, solvers, asynchronous planner.
 
 * :mod:`controllers.sqp.problem` -- the NLP, defined once (stage dynamics, cost, constraints),
   the plan and its continuous-time decode.
 * :mod:`controllers.sqp.solver` -- compiled sqpmethod (main), IPOPT (reference), fatrop;
   multi-start first plans and warm-started re-plans.
-* :mod:`controllers.sqp.controller` -- :class:`SQPController`, asynchronous re-planning.
-* :mod:`controllers.sqp.cradle` -- the post-catch cradling primitive.
-* :mod:`controllers.sqp.config` -- :class:`SQPConfig`, the Hydra schema.
+* :mod:`controllers.sqp.controller` -- :class:`SQPController`, asynchronous re-planning, then
+  the framework's cradle primitive (:mod:`harness.cradle`) after the planned catch.
+* :mod:`controllers.sqp.config` -- :class:`SQPConfig`, the Hydra schema and the one source of
+  every default.
+
+Entry point ``agile_catching.plugins: sqp`` (pyproject.toml) -> :func:`register`.
 """
 
 from controllers.sqp.config import SQPConfig
 from controllers.sqp.controller import SQPController
+from harness.plugins import CONTROLLER, Registry
 
-__all__ = ["SQPConfig", "SQPController"]
+
+def register(registry: Registry) -> None:
+    """Add ``controller=sqp`` (schema :class:`SQPConfig`)."""
+    registry.add(CONTROLLER, "sqp", target="controllers.sqp.SQPController", schema=SQPConfig)
+    from controllers.sqp.contextual import ContextualSQPConfig  # per-throw parameters (harness.tune)
+
+    registry.add(CONTROLLER, "sqp_contextual", target="controllers.sqp.contextual.ContextualSQPController",
+                 schema=ContextualSQPConfig)
+
+
+__all__ = ["SQPConfig", "SQPController", "register"]

@@ -1,15 +1,20 @@
-"""``SQPConfig``: the Hydra schema of ``controller=sqp`` (registered by ``harness.config``).
+"""``SQPConfig``: the Hydra schema of ``controller=sqp`` and the one source of SQP's defaults.
 
-Every field is a constructor argument of :class:`controllers.sqp.controller.SQPController`
-(same names, same defaults; a test holds them equal), plus the composition root's ``robot`` and
-``predictor``. ``validate()`` names the offending field as ``controller.<field>`` with its range.
+Registered by :func:`controllers.sqp.register`; :class:`controllers.sqp.controller.SQPController`
+takes the validated instance, and the solver's, problem's and cradle's parameters are built from
+it (``ProblemSpec`` / ``SolverOptions`` / ``PlannerOptions`` take their defaults from here).
+``conf/controller/sqp.yaml`` documents the keys but sets none. ``validate()`` names the
+offending field as ``controller.<field>`` with its range.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
+SOLVERS = ("sqp", "ipopt", "fatrop")
+QP_SOLVERS = ("auto", "qpoases", "daqp", "osqp", "qrqp")
+HESSIANS = ("auto", "exact", "gauss-newton")
 LATENCY_MODES = ("modelled", "measured", "paper")
 
 
@@ -99,9 +104,9 @@ class SQPConfig:
         rng("vel_scale", 0.0, 1.0, lo_open=True)
         rng("acc_scale", 0.0, 1.0, lo_open=True)
         rng("q_margin", 0.0, 0.5)
-        choice("solver", ("sqp", "ipopt", "fatrop"))
-        choice("qpsol", ("auto", "qpoases", "daqp", "osqp", "qrqp"))
-        choice("hessian", ("auto", "exact", "gauss-newton"))
+        choice("solver", SOLVERS)
+        choice("qpsol", QP_SOLVERS)
+        choice("hessian", HESSIANS)
         if self.hessian == "exact" and self.n_stages > 1:
             raise ValueError("controller.hessian='exact' needs controller.n_stages == 1 (use 'auto' or 'gauss-newton')")
         rng("max_iter", 1, 10_000)
@@ -133,6 +138,3 @@ class SQPConfig:
         rng("cradle_k_v", 0.0, 1e4, lo_open=True)
         rng("cradle_k_w", 0.0, 1e4, lo_open=True)
         rng("cradle_damping", 0.0, 10.0)
-
-    def kwargs(self) -> dict:
-        return asdict(self)

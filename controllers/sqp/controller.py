@@ -56,10 +56,11 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 
 from controllers.sqp.config import SQPConfig
-from controllers.sqp.cradle import Cradle, CradleLimits, CradleParams
-from controllers.sqp.problem import BallPrediction, CatchProblem, Plan, ProblemSpec, decode, fit_prediction
+from controllers.sqp.problem import CatchProblem, ProblemSpec, decode, fit_prediction
 from controllers.sqp.solver import CatchPlanner, CatchSolver, PlannerOptions, SolveResult, SolverOptions, SolveStatus
 from harness.ball import Predictor
+from harness.cradle import Cradle, CradleParams
+from harness.limits import JointLimits
 from harness.protocols import Command, ControllerStats, Observation
 
 
@@ -139,7 +140,6 @@ class _Worker:
         self._cv = threading.Condition()
         self._request: PlanRequest | None = None
         self._outcome: PlanOutcome | None = None
-        self._busy = False
         self._stop = False
         self._thread = threading.Thread(target=self._loop, name="sqp-planner", daemon=True)
         self._thread.start()
@@ -152,11 +152,9 @@ class _Worker:
                 if self._stop:
                     return
                 req, self._request = self._request, None
-                self._busy = True
             out = self._planner.run(req)
             with self._cv:
                 self._outcome = out
-                self._busy = False
 
     def submit(self, req: PlanRequest) -> None:
         with self._cv:
@@ -188,97 +186,49 @@ def build_planner(robot: Any, spec: ProblemSpec, solver_options: SolverOptions, 
     return CatchPlanner(robot, problem, solver, planner_options, seed_planner=seed)
 
 
+def problem_spec(cfg: SQPConfig) -> ProblemSpec:
+    """The OCP's static parameters from the controller config."""
+    return ProblemSpec(
+        n_stages=cfg.n_stages, eps_p_m=cfg.eps_p_m, eps_r_rad=math.radians(cfg.eps_r_deg), v_c=cfg.v_c,
+        w_p=cfg.w_p, w_v=cfg.w_v, lam=cfg.lam, dt_min_s=cfg.dt_min_s, horizon_max_s=cfg.horizon_max_s,
+        vel_scale=cfg.vel_scale, acc_scale=cfg.acc_scale, q_margin=cfg.q_margin,
+    )
+
+
+def solver_options(cfg: SQPConfig) -> SolverOptions:
+    """Solver options from the controller config (no wall cap in the bit-reproducible mode)."""
+    return SolverOptions(
+        name=cfg.solver, qpsol=cfg.qpsol, hessian=cfg.hessian, max_iter=cfg.max_iter, max_iter_ls=cfg.max_iter_ls,
+        tol=cfg.tol, feas_tol=cfg.feas_tol, max_wall_s=(cfg.max_wall_s if cfg.latency_mode == "measured" else math.inf),
+        compile=cfg.compile, cache_dir=cfg.cache_dir,
+    )
+
+
+def cradle_params(cfg: SQPConfig) -> CradleParams:
+    return CradleParams(t_s=cfg.cradle_t_s, k_v=cfg.cradle_k_v, k_w=cfg.cradle_k_w, v_c=cfg.v_c, damping=cfg.cradle_damping)
+
+
 class SQPController:
     """Asynchronous SQP catching controller (implements ``harness.protocols.Controller``).
 
-    The constructor's keyword arguments are :class:`SQPConfig`'s fields (same names, defaults),
-    plus ``robot`` (``harness.robot.RobotModel``) and ``predictor`` (``harness.ball.Predictor``)
-    from the composition root.
+    ``config`` (:class:`SQPConfig`, validated) is the one source of every parameter;
+    ``robot`` (``harness.robot.RobotModel``) and ``predictor`` (``harness.ball.Predictor``,
+    default ballistic) come from the composition root.
     """
 
-    def __init__(
-        self,
-        robot: Any,
-        predictor: Predictor | None = None,
-        name: str = "sqp",
-        n_stages: int = 1,
-        eps_p_m: float = 0.02,
-        eps_r_deg: float = 10.0,
-        v_c: float = 0.5,
-        w_p: float = 50.0,
-        w_v: float = 1.0,
-        lam: float = 2.0,
-        dt_min_s: float = 0.001,
-        horizon_max_s: float = 1.5,
-        vel_scale: float = 1.0,
-        acc_scale: float = 1.0,
-        q_margin: float = 0.02,
-        solver: str = "sqp",
-        qpsol: str = "auto",
-        hessian: str = "auto",
-        max_iter: int = 40,
-        max_iter_ls: int = 20,
-        tol: float = 1e-6,
-        feas_tol: float = 1e-6,
-        max_wall_s: float = 0.01,
-        compile: bool = True,
-        cache_dir: str = "",
-        mode_offset_m: float = 0.10,
-        async_mode: str = "simulated",
-        latency_mode: str = "modelled",
-        modelled_solve_s: float = 0.005,
-        plan_lookahead_s: float = 0.010,
-        paper_solve_mean_s: float = 0.043046,
-        paper_solve_std_s: float = 0.021255,
-        paper_solve_min_s: float = 0.010,
-        paper_lookahead_s: float = 0.085,
-        replan_period_s: float = 0.0,
-        replan_stop_s: float = 0.10,
-        min_measurements: int = 5,
-        min_approach_speed: float = 1.0,
-        command_lead_s: float = 0.0,
-        cradle_t_s: float = 0.3,
-        cradle_k_v: float = 20.0,
-        cradle_k_w: float = 20.0,
-        cradle_damping: float = 0.05,
-    ):
-        cfg = SQPConfig(
-            name=name, n_stages=n_stages, eps_p_m=eps_p_m, eps_r_deg=eps_r_deg, v_c=v_c, w_p=w_p, w_v=w_v,
-            lam=lam, dt_min_s=dt_min_s, horizon_max_s=horizon_max_s, vel_scale=vel_scale, acc_scale=acc_scale,
-            q_margin=q_margin, solver=solver, qpsol=qpsol, hessian=hessian, max_iter=max_iter,
-            max_iter_ls=max_iter_ls, tol=tol, feas_tol=feas_tol, max_wall_s=max_wall_s, compile=compile,
-            cache_dir=cache_dir, mode_offset_m=mode_offset_m, async_mode=async_mode, latency_mode=latency_mode,
-            modelled_solve_s=modelled_solve_s, plan_lookahead_s=plan_lookahead_s, paper_solve_mean_s=paper_solve_mean_s,
-            paper_solve_std_s=paper_solve_std_s, paper_solve_min_s=paper_solve_min_s, paper_lookahead_s=paper_lookahead_s,
-            replan_period_s=replan_period_s,
-            replan_stop_s=replan_stop_s, min_measurements=min_measurements, min_approach_speed=min_approach_speed,
-            command_lead_s=command_lead_s, cradle_t_s=cradle_t_s, cradle_k_v=cradle_k_v, cradle_k_w=cradle_k_w,
-            cradle_damping=cradle_damping,
-        )  # validates, naming controller.<field>
+    def __init__(self, config: SQPConfig, robot: Any, predictor: Predictor | None = None):
+        cfg = config
         self.config = cfg
-        self.name = name
+        self.name = cfg.name
         self.robot = robot
         self.predictor = predictor if predictor is not None else Predictor("ballistic")
-        spec = ProblemSpec(
-            n_stages=n_stages, eps_p_m=eps_p_m, eps_r_rad=math.radians(eps_r_deg), v_c=v_c, w_p=w_p, w_v=w_v,
-            lam=lam, dt_min_s=dt_min_s, horizon_max_s=horizon_max_s, vel_scale=vel_scale, acc_scale=acc_scale,
-            q_margin=q_margin,
-        )
-        sopts = SolverOptions(
-            name=solver, qpsol=qpsol, hessian=hessian, max_iter=max_iter, max_iter_ls=max_iter_ls, tol=tol,
-            feas_tol=feas_tol, max_wall_s=(max_wall_s if latency_mode == "measured" else math.inf),
-            compile=compile, cache_dir=cache_dir,
-        )
-        self.planner = build_planner(robot, spec, sopts, PlannerOptions(mode_offset_m=mode_offset_m))
-        self._core = _Planner(self.planner, self.predictor, latency_mode, modelled_solve_s,
-                              (paper_solve_mean_s, paper_solve_std_s, paper_solve_min_s))
+        self.planner = build_planner(robot, problem_spec(cfg), solver_options(cfg), PlannerOptions(mode_offset_m=cfg.mode_offset_m))
+        self._core = _Planner(self.planner, self.predictor, cfg.latency_mode, cfg.modelled_solve_s,
+                              (cfg.paper_solve_mean_s, cfg.paper_solve_std_s, cfg.paper_solve_min_s))
         self._budget = cfg.latency_budget_s
-        self.cradle = Cradle(
-            robot,
-            CradleParams(t_s=cradle_t_s, k_v=cradle_k_v, k_w=cradle_k_w, v_c=v_c, damping=cradle_damping),
-            CradleLimits.from_robot(robot, acc_scale),
-        )
-        self._worker: _Worker | None = _Worker(self._core) if async_mode == "thread" else None
+        limits = JointLimits.from_robot(robot).with_acceleration_scale(cfg.acc_scale)
+        self.cradle = Cradle(robot, cradle_params(cfg), limits)
+        self._worker: _Worker | None = _Worker(self._core) if cfg.async_mode == "thread" else None
         self.last_foreground_s = 0.0
         self._new_trial(np.asarray(robot.home, dtype=float))
 
@@ -331,8 +281,7 @@ class SQPController:
             if not self.cradle.active:
                 q_f, qd_f = decode(plan, plan.t_f)
                 self.cradle.start(plan.t_f, q_f, qd_f)
-            q, qd = self.cradle.advance(t)
-            return Command(q=q, qd=qd)
+            return self.cradle.advance(t)
         q, qd = decode(plan, t)
         return Command(q=q, qd=qd)
 

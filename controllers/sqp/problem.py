@@ -74,6 +74,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from controllers.sqp.config import SQPConfig
 from harness.ball import GRAVITY, Predictor
 
 N_Q = 7
@@ -311,30 +312,29 @@ def decode(plan: Plan, t: float) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 
 
+_DEFAULTS = SQPConfig()  # the one source of the OCP's defaults
+
+
 @dataclass(frozen=True)
 class ProblemSpec:
-    """Static problem parameters (the OCP's {eps_p, eps_r, v_c, w_p, w_v, lam} and limits)."""
+    """Static problem parameters (the OCP's {eps_p, eps_r, v_c, w_p, w_v, lam} and limits).
 
-    n_stages: int = 1
-    eps_p_m: float = 0.02
-    eps_r_rad: float = math.radians(10.0)
-    v_c: float = 0.5  # m/s, catching speed along head y (eq. term_vel)
-    w_p: float = 50.0
-    w_v: float = 1.0
-    lam: float = 2.0
-    dt_min_s: float = 1e-3
-    horizon_max_s: float = 1.5
-    vel_scale: float = 1.0  # fraction of the robot's qd_max the plan may use
-    acc_scale: float = 1.0  # fraction of the robot's qdd_max used as qdd_a
-    q_margin: float = 0.02  # rad | m kept from each position limit
+    Defaults are :class:`~controllers.sqp.config.SQPConfig`'s (validated there, with ranges);
+    the controller builds its spec from its config (``controller.problem_spec``).
+    """
 
-    def validate(self) -> None:
-        if not (1 <= self.n_stages <= 10):
-            raise ValueError(f"n_stages must be in [1, 10], got {self.n_stages}")
-        if not (0 < self.eps_p_m <= 0.2):
-            raise ValueError(f"eps_p_m must be in (0, 0.2] m, got {self.eps_p_m}")
-        if not (0 < self.eps_r_rad < math.pi / 2):
-            raise ValueError(f"eps_r_rad must be in (0, pi/2), got {self.eps_r_rad}")
+    n_stages: int = _DEFAULTS.n_stages
+    eps_p_m: float = _DEFAULTS.eps_p_m
+    eps_r_rad: float = math.radians(_DEFAULTS.eps_r_deg)
+    v_c: float = _DEFAULTS.v_c  # m/s, catching speed along head y (eq. term_vel)
+    w_p: float = _DEFAULTS.w_p
+    w_v: float = _DEFAULTS.w_v
+    lam: float = _DEFAULTS.lam
+    dt_min_s: float = _DEFAULTS.dt_min_s
+    horizon_max_s: float = _DEFAULTS.horizon_max_s
+    vel_scale: float = _DEFAULTS.vel_scale  # fraction of the robot's qd_max the plan may use
+    acc_scale: float = _DEFAULTS.acc_scale  # fraction of the robot's qdd_max used as qdd_a
+    q_margin: float = _DEFAULTS.q_margin  # rad | m kept from each position limit
 
 
 class ParamLayout:
@@ -367,7 +367,6 @@ class CatchProblem:
     """
 
     def __init__(self, robot: Any, spec: ProblemSpec):
-        spec.validate()
         self.spec = spec
         self.n = spec.n_stages
         self.qdd_a = np.asarray(robot.qdd_max, dtype=float) * spec.acc_scale

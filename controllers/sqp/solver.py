@@ -58,6 +58,7 @@ from typing import Any, Iterator
 import casadi as ca
 import numpy as np
 
+from controllers.sqp.config import HESSIANS, QP_SOLVERS, SOLVERS, SQPConfig
 from controllers.sqp.problem import (
     LAYOUT,
     N_Q,
@@ -91,6 +92,7 @@ class SolveStatus(str, enum.Enum):
 
 
 _OK = (SolveStatus.SUCCESS, SolveStatus.ACCEPTABLE)
+_DEFAULTS = SQPConfig()  # the one source of the solver's defaults
 GN_REGULARIZATION = 1e-4
 
 
@@ -117,27 +119,30 @@ class SolveResult:
 
 @dataclass(frozen=True)
 class SolverOptions:
-    """Options of one solver instance (all solvers share the NLP)."""
+    """Options of one solver instance (all solvers share the NLP).
 
-    name: str = "sqp"  # "sqp" | "ipopt" | "fatrop"
-    qpsol: str = "auto"  # sqp only: "auto" (daqp with the exact Hessian, else qpoases) | "qpoases" | "daqp" | "osqp" | "qrqp"
-    hessian: str = "auto"  # sqp only: "auto" (exact at N = 1, else GN) | "exact" | "gauss-newton"
-    max_iter: int = 40
-    max_iter_ls: int = 20
-    tol: float = 1e-6  # sqp: tol_du (tol_pr = feas_tol / 100); ipopt/fatrop: tol
-    feas_tol: float = 1e-6  # max constraint violation of a usable plan
+    Defaults are :class:`~controllers.sqp.config.SQPConfig`'s, except ``max_wall_s``: direct
+    users (tests, benchmarks) get a loose 50 ms cap; the controller passes its own
+    (``controller.solver_options``).
+    """
+
+    name: str = _DEFAULTS.solver  # one of SOLVERS
+    qpsol: str = _DEFAULTS.qpsol  # sqp only, one of QP_SOLVERS: "auto" = daqp with the exact Hessian, else qpoases
+    hessian: str = _DEFAULTS.hessian  # sqp only, one of HESSIANS: "auto" = exact at N = 1, else Gauss-Newton
+    max_iter: int = _DEFAULTS.max_iter
+    max_iter_ls: int = _DEFAULTS.max_iter_ls
+    tol: float = _DEFAULTS.tol  # sqp: tol_du (tol_pr = feas_tol / 100); ipopt/fatrop: tol
+    feas_tol: float = _DEFAULTS.feas_tol  # max constraint violation of a usable plan
     max_wall_s: float = 0.05
-    compile: bool = True
-    cache_dir: str = ""  # "" -> $AGILE_CACHE or ~/.cache/agile_catching
+    compile: bool = _DEFAULTS.compile
+    cache_dir: str = _DEFAULTS.cache_dir  # "" -> $AGILE_CACHE or ~/.cache/agile_catching
     cflags: str = "-O1"
 
     def validate(self) -> None:
-        if self.name not in ("sqp", "ipopt", "fatrop"):
-            raise ValueError(f"solver must be one of ['sqp', 'ipopt', 'fatrop'], got {self.name!r}")
-        if self.qpsol not in ("auto", "qpoases", "osqp", "daqp", "qrqp"):
-            raise ValueError(f"qpsol must be one of ['auto', 'qpoases', 'daqp', 'osqp', 'qrqp'], got {self.qpsol!r}")
-        if self.hessian not in ("auto", "exact", "gauss-newton"):
-            raise ValueError(f"hessian must be one of ['auto', 'exact', 'gauss-newton'], got {self.hessian!r}")
+        for field, value, options in (("solver", self.name, SOLVERS), ("qpsol", self.qpsol, QP_SOLVERS),
+                                      ("hessian", self.hessian, HESSIANS)):
+            if value not in options:
+                raise ValueError(f"{field} must be one of {list(options)}, got {value!r}")
         if not (1 <= self.max_iter <= 10_000):
             raise ValueError(f"max_iter must be in [1, 10000], got {self.max_iter}")
 
@@ -466,7 +471,7 @@ class CatchSolver:
 
 @dataclass(frozen=True)
 class PlannerOptions:
-    mode_offset_m: float = 0.10  # |p_h.y - q[0]| pinned in the left / right multi-start solves
+    mode_offset_m: float = _DEFAULTS.mode_offset_m  # |p_h.y - q[0]| pinned in the left / right multi-start solves
     guess_catch_x_m: float = 0.20  # catch-point x the first-plan guess aims at
     min_lead_s: float = 0.10  # earliest catch: this long after t0
     reach_samples: int = 48

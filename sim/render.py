@@ -1,5 +1,9 @@
 """Render a saved trial as a GIF by replaying its :class:`EpisodeTrace` kinematically in PyBullet.
 
+The ``sim`` plugin registers :func:`render_trace_gif` as the ``trace_renderer`` "pybullet"
+(:mod:`harness.plugins`); ``python -m reports`` finds it through the registry, so the reports
+never import PyBullet themselves.
+
 Nothing is simulated: the robot URDF (``harness.robot.load_robot().urdf_path``, fixed base) is
 put at the measured joints ``trace.q`` of each tick with ``resetJointState`` and a sphere (drawn
 enlarged, ``BALL_RADIUS_M``) is placed at the recorded ``trace.ball_pos``; the frame is drawn by PyBullet's CPU

@@ -1,4 +1,4 @@
-"""Reward terms on hand-made episodes whose answers are known in closed form."""
+"""harness.rewards: reward terms on hand-made episodes whose answers are known in closed form."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from controllers.bgs.limits import JointLimits
-from controllers.bgs.rewards import (
+from harness.limits import JointLimits
+from harness.rewards import (
     RewardConfig,
     catch_reward,
     episode_reward,

@@ -1,4 +1,9 @@
-"""The cradling primitive after the catch (paper Sec. 3.2, "Cradling").
+"""The cradling primitive after the catch (paper Sec. 3.2, "Cradling"): a framework piece.
+
+Any controller can hand over to it at the catch time t_f with the commanded state there (the SQP
+controller after its plan's t_f; a hybrid after its switch). Its parameters have no defaults
+here: each controller's config is their one source (e.g. ``controllers.sqp.config.SQPConfig``'s
+``cradle_*`` fields).
 
 For t >= t_f the commanded (q, qd) follow an open-loop 2nd-order ODE q'' = u_c(t, q, qd):
 
@@ -33,43 +38,33 @@ from typing import Any
 
 import numpy as np
 
+from harness.limits import JointLimits
+from harness.protocols import CONTROL_PERIOD_S, Command
+
 E3 = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
 class CradleParams:
-    t_s: float = 0.3  # s, slow-down time
-    k_v: float = 20.0  # 1/s, translational velocity gain
-    k_w: float = 20.0  # 1/s, rotational velocity gain
-    v_c: float = 0.5  # m/s, catching speed (the OCP's v_c)
-    damping: float = 0.05  # DLS damping mu (m/s | rad/s scale)
+    """The primitive's parameters (paper Sec. 3.2)."""
 
-    def validate(self) -> None:
-        if self.t_s <= 0:
-            raise ValueError(f"t_s must be > 0, got {self.t_s}")
-        if self.k_v <= 0 or self.k_w <= 0:
-            raise ValueError(f"k_v and k_w must be > 0, got {self.k_v}, {self.k_w}")
+    t_s: float  # s, slow-down time
+    k_v: float  # 1/s, translational velocity gain
+    k_w: float  # 1/s, rotational velocity gain
+    v_c: float  # m/s, catching speed along head y (the SQP's v_c)
+    damping: float  # DLS damping mu (m/s | rad/s scale)
 
-
-@dataclass(frozen=True)
-class CradleLimits:
-    q_min: np.ndarray
-    q_max: np.ndarray
-    qd_max: np.ndarray
-    qdd_a: np.ndarray
-
-    @staticmethod
-    def from_robot(robot: Any, acc_scale: float = 1.0) -> "CradleLimits":
-        return CradleLimits(
-            np.asarray(robot.q_min, float),
-            np.asarray(robot.q_max, float),
-            np.asarray(robot.qd_max, float),
-            np.asarray(robot.qdd_max, float) * acc_scale,
-        )
+    def __post_init__(self) -> None:
+        if not self.t_s > 0:
+            raise ValueError(f"cradle t_s must be > 0 s, got {self.t_s}")
+        if not (self.k_v > 0 and self.k_w > 0):
+            raise ValueError(f"cradle k_v and k_w must be > 0 1/s, got {self.k_v}, {self.k_w}")
+        if not self.damping >= 0:
+            raise ValueError(f"cradle damping must be >= 0, got {self.damping}")
 
 
 def desired_twist(y_h: np.ndarray, t: float, t_f: float, params: CradleParams) -> tuple[np.ndarray, np.ndarray]:
-    """(v_d, w_d) of the paper at time t for head y axis y_h (world)."""
+    """(v_d (3,) m/s, w_d (3,) rad/s) of the paper at time t (s) for head y axis y_h (world)."""
     nu = min(max((t - t_f) / params.t_s, 0.0), 1.0)
     v_d = params.v_c * (1.0 - nu) * math.cos(math.pi * nu) * y_h
     w_d = -math.pi * np.cross(y_h, E3)
@@ -84,16 +79,17 @@ def cradle_step(
     dt: float,
     t_f: float,
     params: CradleParams,
-    limits: CradleLimits,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One control step of the cradle from the commanded state (q, qd) at time t (pure).
+    limits: JointLimits,
+) -> Command:
+    """One control step of the cradle from the commanded state (q, qd) (7,) at time t (pure).
 
-    Returns the commanded state at t + dt.
+    ``robot`` provides ``fk`` and ``jacobian`` (``harness.robot.RobotModel``); ``limits``'
+    ``qdd_max`` is the acceleration the primitive may use. Returns the commanded state at t + dt.
     """
     q = np.asarray(q, float)
     qd = np.asarray(qd, float)
     if dt <= 0.0:
-        return q.copy(), qd.copy()
+        return Command(q=q.copy(), qd=qd.copy())
     _, R = robot.fk(q)
     J = robot.jacobian(q)
     y_h = R[:, 1]
@@ -108,7 +104,7 @@ def cradle_step(
     mu2 = params.damping**2
     qd_plus = J.T @ np.linalg.solve(J @ J.T + mu2 * np.eye(6), twist)
     # limits on the target velocity: speed limits and the braking envelope before a stop
-    a = limits.qdd_a
+    a = limits.qdd_max
     room_up = np.maximum(limits.q_max - q, 0.0)
     room_dn = np.maximum(q - limits.q_min, 0.0)
     qd_plus = np.clip(qd_plus, -np.minimum(limits.qd_max, np.sqrt(2 * a * room_dn)), np.minimum(limits.qd_max, np.sqrt(2 * a * room_up)))
@@ -118,7 +114,7 @@ def cradle_step(
     excess = float(np.max(np.abs(u) / a))
     if excess > 1.0:
         u = u / excess
-    # a joint that, after this step, could no longer brake to rest (at qdd_a, with one step of
+    # a joint that, after this step, could no longer brake to rest (at qdd_max, with one step of
     # slack) before its limit brakes at full deceleration now, whatever the twist asks: the
     # common scaling above can otherwise carry it into the limit at speed
     q_t = q + qd * dt + 0.5 * u * dt * dt
@@ -134,39 +130,39 @@ def cradle_step(
     at_hi = (q_next >= limits.q_max) & (qd_next > 0)
     at_lo = (q_next <= limits.q_min) & (qd_next < 0)
     qd_next = np.where(at_hi | at_lo, 0.0, qd_next)
-    return q_next, qd_next
+    return Command(q=q_next, qd=qd_next)
 
 
 class Cradle:
     """Stateful wrapper: integrates the primitive tick by tick from the state at t_f."""
 
-    def __init__(self, robot: Any, params: CradleParams, limits: CradleLimits, max_substep_s: float = 1.0 / 75.0):
+    def __init__(self, robot: Any, params: CradleParams, limits: JointLimits, max_substep_s: float = CONTROL_PERIOD_S):
         self.robot = robot
         self.params = params
         self.limits = limits
         self.max_substep_s = max_substep_s
         self.t_f = math.nan
         self.t = math.nan
-        self.q = np.zeros(0)
-        self.qd = np.zeros(0)
+        self._state = Command(q=np.zeros(0), qd=np.zeros(0))
 
     @property
     def active(self) -> bool:
         return math.isfinite(self.t_f)
 
     def start(self, t_f: float, q_f: np.ndarray, qd_f: np.ndarray) -> None:
+        """Hand over at t_f (s) with the commanded state (q_f, qd_f) (7,) there."""
         self.t_f = float(t_f)
         self.t = float(t_f)
-        self.q = np.asarray(q_f, float).copy()
-        self.qd = np.asarray(qd_f, float).copy()
+        self._state = Command(q=np.asarray(q_f, float).copy(), qd=np.asarray(qd_f, float).copy())
 
-    def advance(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def advance(self, t: float) -> Command:
         """Commanded (q, qd) at time t >= the last one (ZOH steps of at most one tick)."""
         while self.t < t - 1e-12:
             h = min(self.max_substep_s, t - self.t)
-            self.q, self.qd = cradle_step(self.robot, self.q, self.qd, self.t, h, self.t_f, self.params, self.limits)
+            s = self._state
+            self._state = cradle_step(self.robot, s.q, s.qd, self.t, h, self.t_f, self.params, self.limits)
             self.t += h
-        return self.q.copy(), self.qd.copy()
+        return Command(q=self._state.q.copy(), qd=self._state.qd.copy())
 
     def reset(self) -> None:
         self.t_f = math.nan

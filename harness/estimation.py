@@ -1,0 +1,391 @@
+"""Ball state estimation: a drag-aware EKF with chi^2 gating, fed :class:`Measurement` s.
+
+The framework's estimator: it takes 3-D ball positions with their covariance from *anything*
+(the simulated stereo rig in :mod:`sim.stereo`, a real tracker in ``hardware/``) and answers
+the ball estimate theta_o (:class:`harness.protocols.BallEstimate`) the controllers use.
+
+* :class:`Measurement` -- one observation: capture ``stamp`` (s, the backend's clock),
+  position ``z`` (3,) m world, covariance ``R`` (3, 3) m^2.
+* :class:`BallKalmanFilter` -- a 6-state (p, v) EKF. Process model ``a = g - k |v| v`` with
+  ``k = BallParams.drag_k`` (``model="drag"``) or ``k = 0`` (``"ballistic"``); this is
+  :func:`harness.ball.acceleration` with zero spin (a position sensor cannot observe spin),
+  written here on Python floats because ``acceleration`` costs ~60 us a call and the filter has
+  a < 50 us budget per update; ``tests/test_perception.py`` holds the two equal. The mean is
+  propagated with RK4 in sub-steps <= the frame period; the covariance with the first-order
+  transition ``F = [[I, h I + h^2/2 J], [0, I + h J]]``, ``J = da/dv = -k(|v| I + v v^T/|v|)``,
+  per sub-step. Process noise: continuous white acceleration with spectral density
+  ``q = process_accel_sigma^2 * frame_period_s`` (i.e. ``process_accel_sigma`` (m/s^2) is the
+  std of a white acceleration held over one frame period, Bar-Shalom's DWNA reading, made
+  rate-consistent across sub-steps and occlusion gaps), ``Q = q [[h^3/3, h^2/2], [h^2/2, h]]``.
+  Initialisation: generalised least squares on the first ``init_frames`` measurements
+  (constant-acceleration fit with the model acceleration at the finite-difference velocity),
+  its covariance inflated by ``INIT_COV_INFLATION``; when the fit's chi^2 fails the gate, one
+  more frame is taken and the best consistent leave-one-out subset starts the track (the frame
+  left out counts as rejected), so an outlier can't seed the track. Mahalanobis gating: a
+  measurement whose innovation ``y^T S^-1 y`` exceeds ``gate_chi2`` is rejected and counted;
+  after ``max_rejects`` consecutive rejections the filter re-initialises from those
+  measurements (the track was lost: bounce, catch, a wrong init). Out-of-order measurements: a
+  measurement whose capture stamp is not newer than the last processed one is *dropped as stale*
+  and counted (retrodiction is not worth it for one 8 ms frame); a source that delivers batches
+  should sort each batch by capture stamp. The estimate is stamped at the latest fused
+  measurement's capture time; the controller's :class:`harness.ball.Predictor` propagates it.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.ball import GRAVITY, BallParams
+from harness.protocols import BallEstimate
+
+_G_Z = float(GRAVITY[2])  # the filter's gravity (z component of harness.ball.GRAVITY)
+INIT_COV_INFLATION = 4.0  # variance inflation of the least-squares initial covariance
+_R_FLOOR_M2 = 1e-10  # (10 um)^2: keeps S invertible when a source reports R = 0
+_EYE6 = np.eye(6)
+FILTER_MODELS = ("drag", "ballistic")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One ball position measurement: capture ``stamp`` (s), ``z`` (3,) m world, ``R`` (3, 3) m^2."""
+
+    stamp: float
+    z: np.ndarray
+    R: np.ndarray
+
+    def __post_init__(self) -> None:
+        if np.shape(self.z) != (3,) or np.shape(self.R) != (3, 3):
+            raise ValueError(f"measurement z must be (3,) and R (3, 3), got {np.shape(self.z)} and {np.shape(self.R)}")
+        if not math.isfinite(self.stamp):
+            raise ValueError(f"measurement stamp must be finite, got {self.stamp}")
+
+
+# --------------------------------------------------------------------------------------------
+# Process model (pure)
+# --------------------------------------------------------------------------------------------
+
+
+def drag_acceleration(v: np.ndarray, k: float) -> np.ndarray:
+    """Filter process model a = g - k |v| v (m/s^2), shape (..., 3). k = 0: ballistic."""
+    v = np.asarray(v, dtype=float)
+    return GRAVITY - k * np.linalg.norm(v, axis=-1, keepdims=True) * v
+
+
+def drag_jacobian(v: np.ndarray, k: float) -> np.ndarray:
+    """da/dv = -k (|v| I + v v^T / |v|), (3, 3)."""
+    v = np.asarray(v, dtype=float)
+    s = float(np.linalg.norm(v))
+    if s < 1e-12 or k == 0.0:
+        return np.zeros((3, 3))
+    return -k * (s * np.eye(3) + np.outer(v, v) / s)
+
+
+def _rk4_drag(
+    px: float, py: float, pz: float, vx: float, vy: float, vz: float, h: float, k: float
+) -> tuple[float, float, float, float, float, float]:
+    """One RK4 step of p' = v, v' = g - k|v|v on floats (the hot path: ~3 us)."""
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    a1x, a1y, a1z = -k * s * vx, -k * s * vy, _G_Z - k * s * vz
+    hh = 0.5 * h
+    ux, uy, uz = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
+    s = math.sqrt(ux * ux + uy * uy + uz * uz)
+    a2x, a2y, a2z = -k * s * ux, -k * s * uy, _G_Z - k * s * uz
+    wx, wy, wz = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
+    s = math.sqrt(wx * wx + wy * wy + wz * wz)
+    a3x, a3y, a3z = -k * s * wx, -k * s * wy, _G_Z - k * s * wz
+    ex, ey, ez = vx + h * a3x, vy + h * a3y, vz + h * a3z
+    s = math.sqrt(ex * ex + ey * ey + ez * ez)
+    a4x, a4y, a4z = -k * s * ex, -k * s * ey, _G_Z - k * s * ez
+    h6 = h / 6.0
+    return (
+        px + h6 * (vx + 2.0 * ux + 2.0 * wx + ex),
+        py + h6 * (vy + 2.0 * uy + 2.0 * wy + ey),
+        pz + h6 * (vz + 2.0 * uz + 2.0 * wz + ez),
+        vx + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x),
+        vy + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y),
+        vz + h6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z),
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _process_noise(q: float, h: float) -> np.ndarray:
+    """Q of a continuous white acceleration (spectral density q) over one sub-step h."""
+    qm = np.zeros((6, 6))
+    idx = np.arange(3)
+    qm[idx, idx] = q * h**3 / 3.0
+    qm[idx, idx + 3] = qm[idx + 3, idx] = q * h * h / 2.0
+    qm[idx + 3, idx + 3] = q * h
+    qm.setflags(write=False)
+    return qm
+
+
+def _transition(vx: float, vy: float, vz: float, h: float, k: float) -> np.ndarray:
+    """First-order F = [[I, h I + h^2/2 J], [0, I + h J]] at velocity v (J = drag_jacobian)."""
+    s = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if k == 0.0 or s < 1e-12:
+        f = _EYE6.copy()
+        f[0, 3] = f[1, 4] = f[2, 5] = h
+        return f
+    c = -k / s
+    d = -k * s
+    jxx, jyy, jzz = d + c * vx * vx, d + c * vy * vy, d + c * vz * vz
+    jxy, jxz, jyz = c * vx * vy, c * vx * vz, c * vy * vz
+    b = 0.5 * h * h
+    # fmt: off
+    return np.array([
+        1.0, 0.0, 0.0, h + b * jxx, b * jxy, b * jxz,
+        0.0, 1.0, 0.0, b * jxy, h + b * jyy, b * jyz,
+        0.0, 0.0, 1.0, b * jxz, b * jyz, h + b * jzz,
+        0.0, 0.0, 0.0, 1.0 + h * jxx, h * jxy, h * jxz,
+        0.0, 0.0, 0.0, h * jxy, 1.0 + h * jyy, h * jyz,
+        0.0, 0.0, 0.0, h * jxz, h * jyz, 1.0 + h * jzz,
+    ]).reshape(6, 6)
+    # fmt: on
+
+
+def propagate(
+    x: np.ndarray, cov: np.ndarray, dt: float, k: float, q: float, max_dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pure EKF prediction of state (6,) and covariance (6, 6) over ``dt`` >= 0 seconds.
+
+    RK4 mean and first-order covariance (Jacobian at the sub-step's start) per sub-step
+    (<= ``max_dt``); white-acceleration process noise of spectral density ``q`` (m^2/s^3).
+    """
+    if dt <= 0.0:
+        return x.copy(), cov.copy()
+    n = max(1, int(math.ceil(dt / max_dt - 1e-9)))
+    h = dt / n
+    qm = _process_noise(q, round(h, 12))
+    px, py, pz, vx, vy, vz = x.tolist()
+    p = cov
+    for _ in range(n):
+        f = _transition(vx, vy, vz, h, k)
+        p = f @ p @ f.T + qm
+        px, py, pz, vx, vy, vz = _rk4_drag(px, py, pz, vx, vy, vz, h, k)
+    return np.array([px, py, pz, vx, vy, vz]), p
+
+
+def _inv3(a: np.ndarray) -> np.ndarray:
+    """Closed-form inverse of a symmetric positive-definite 3x3 (cheaper than np.linalg.inv)."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a.tolist()
+    c00 = a11 * a22 - a12 * a21
+    c01 = a02 * a21 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a10 * c01 + a20 * c02
+    if not det > 0.0:
+        return np.linalg.pinv(a)
+    inv = 1.0 / det
+    return np.array(
+        [
+            [c00 * inv, c01 * inv, c02 * inv],
+            [(a12 * a20 - a10 * a22) * inv, (a00 * a22 - a02 * a20) * inv, (a02 * a10 - a00 * a12) * inv],
+            [(a10 * a21 - a11 * a20) * inv, (a01 * a20 - a00 * a21) * inv, (a00 * a11 - a01 * a10) * inv],
+        ]
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The EKF
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """The EKF's tuning (defaults: parameters.md's Perception section; the simulated rig's
+    ``backend.perception.*`` keys take theirs from here)."""
+
+    model: str = "drag"  # "drag" (a = g - k|v|v, k from BallParams) | "ballistic" (k = 0)
+    process_accel_sigma: float = 0.3  # m/s^2, unmodelled accel. (Magnus ~0.1 at 10 Hz spin + C_D error; swept)
+    gate_chi2: float = 16.27  # chi^2(3) 99.9 % quantile: Mahalanobis gate
+    init_frames: int = 3  # measurements in the least-squares initialisation
+    max_rejects: int = 5  # consecutive gated measurements before the track is re-initialised
+
+    def __post_init__(self) -> None:
+        if self.model not in FILTER_MODELS:
+            raise ValueError(f"filter model must be one of {list(FILTER_MODELS)}, got {self.model!r}")
+        if not (math.isfinite(self.process_accel_sigma) and self.process_accel_sigma > 0):
+            raise ValueError(f"filter process_accel_sigma must be a finite number > 0 m/s^2, got {self.process_accel_sigma}")
+        if not (math.isfinite(self.gate_chi2) and self.gate_chi2 > 0):
+            raise ValueError(f"filter gate_chi2 must be a finite number > 0, got {self.gate_chi2}")
+        if not 2 <= self.init_frames <= 50:
+            raise ValueError(f"filter init_frames must be in [2, 50], got {self.init_frames}")
+        if not self.max_rejects >= 1:
+            raise ValueError(f"filter max_rejects must be >= 1, got {self.max_rejects}")
+
+
+class Fusion(str, enum.Enum):
+    """What :meth:`BallKalmanFilter.update` did with a measurement."""
+
+    BUFFERED = "buffered"  # kept for the initialisation fit (no track yet)
+    INITIALISED = "initialised"  # the initialisation fit succeeded with this measurement
+    ACCEPTED = "accepted"  # fused by the EKF update
+    REJECTED = "rejected"  # failed the Mahalanobis gate
+    REINITIALISED = "reinitialised"  # max_rejects consecutive rejections: new track from them
+    STALE = "stale"  # capture stamp not newer than the last processed one: dropped
+
+
+
+class BallKalmanFilter:
+    """6-state (p, v) EKF with a drag-aware process model, gating and LS initialisation.
+
+    ``frame_period_s``: the measurement source's nominal period (s): the propagation sub-step
+    and the process noise's reference period (see the module docstring).
+    """
+
+    def __init__(self, ball: BallParams, config: FilterConfig = FilterConfig(), frame_period_s: float = 1.0 / 125.0) -> None:
+        if not (math.isfinite(frame_period_s) and frame_period_s > 0):
+            raise ValueError(f"frame_period_s must be a finite number > 0, got {frame_period_s}")
+        self.config = config
+        self.model = config.model
+        self.k = ball.drag_k if config.model == "drag" else 0.0
+        self.q = config.process_accel_sigma**2 * frame_period_s  # spectral density, m^2/s^3
+        self.gate_chi2 = float(config.gate_chi2)
+        self.init_frames = int(config.init_frames)
+        self.max_rejects = int(config.max_rejects)
+        self.max_dt = float(frame_period_s)
+        self.reset()
+
+    def reset(self) -> None:
+        self.x: np.ndarray | None = None
+        self.P: np.ndarray | None = None
+        self.stamp = -math.inf  # capture stamp of the state
+        self.last_stamp = -math.inf  # latest processed capture stamp (fused, buffered or gated)
+        self._buffer: list[Measurement] = []
+        self._rejects: list[Measurement] = []
+        self.n_fused = 0  # measurements in the current track
+        self.n_fused_total = 0  # measurements used over all tracks since reset
+        self.n_rejected = 0
+        self.rejected_stamps: list[float] = []  # capture stamps of gated measurements
+        self.n_stale = 0
+        self.n_reinit = 0
+
+    @property
+    def initialised(self) -> bool:
+        return self.x is not None
+
+    # -- initialisation -----------------------------------------------------------------------
+
+    def _fit(self, meas: list[Measurement]) -> tuple[np.ndarray, np.ndarray, float]:
+        """GLS constant-acceleration fit at the newest stamp: (x (6,), cov (6, 6), chi^2)."""
+        t_ref = meas[-1].stamp
+        v_rough = (meas[-1].z - meas[0].z) / (t_ref - meas[0].stamp)
+        acc = drag_acceleration(v_rough, self.k)
+        nmat = np.zeros((6, 6))
+        bvec = np.zeros(6)
+        rows = []
+        for m in meas:
+            tau = m.stamp - t_ref
+            h = np.hstack([np.eye(3), tau * np.eye(3)])
+            w = _inv3(m.R + _R_FLOOR_M2 * np.eye(3))
+            y = m.z - 0.5 * acc * tau * tau
+            nmat += h.T @ w @ h
+            bvec += h.T @ w @ y
+            rows.append((h, w, y))
+        cov = np.linalg.inv(nmat)
+        x = cov @ bvec
+        chi2 = float(sum((y - h @ x) @ w @ (y - h @ x) for h, w, y in rows))
+        return x, 0.5 * (cov + cov.T), chi2
+
+    def _chi2_ok(self, chi2: float, n: int) -> bool:
+        """Fit consistency: chi^2 with 3n - 6 dof against the gate scaled from its 3 dof."""
+        return chi2 <= self.gate_chi2 * max(1, 3 * n - 6) / 3.0
+
+    def _start_track(self, meas: list[Measurement], x: np.ndarray, cov: np.ndarray) -> None:
+        self.x, self.P = x, cov * INIT_COV_INFLATION
+        self.stamp = meas[-1].stamp
+        self.n_fused = len(meas)
+        self.n_fused_total += len(meas)
+        self._buffer = []
+        self._rejects = []
+
+    def _try_init(self) -> bool:
+        """Start a track from the buffer if a consistent fit exists.
+
+        ``init_frames`` frames: fit them; on failure wait for one more. ``init_frames + 1``
+        frames: fit all, else every leave-one-out subset; the best consistent subset starts the
+        track and the frame it leaves out is rejected (counted, stamped); if none is consistent
+        the oldest frame is dropped and the filter waits for the next one.
+        """
+        buf, n0 = self._buffer, self.init_frames
+        if len(buf) < n0:
+            return False
+        x, cov, chi2 = self._fit(buf)
+        if self._chi2_ok(chi2, len(buf)):
+            self._start_track(buf, x, cov)
+            return True
+        if len(buf) == n0:
+            return False
+        best = None
+        for i in range(len(buf)):
+            sub = buf[:i] + buf[i + 1 :]
+            x, cov, chi2 = self._fit(sub)
+            if self._chi2_ok(chi2, len(sub)) and (best is None or chi2 < best[0]):
+                best = (chi2, i, sub, x, cov)
+        if best is None:
+            buf.pop(0)  # no consistent subset (two bad frames?): drop the oldest and wait
+            return False
+        _, i, sub, x, cov = best
+        self.n_rejected += 1
+        self.rejected_stamps.append(buf[i].stamp)
+        self._start_track(sub, x, cov)
+        return True
+
+    # -- the update ---------------------------------------------------------------------------
+
+    def update(self, m: Measurement) -> Fusion:
+        """Process one measurement; what was done with it."""
+        stamp = m.stamp
+        if stamp <= self.last_stamp:
+            self.n_stale += 1
+            return Fusion.STALE
+        self.last_stamp = stamp
+        if self.x is None:
+            self._buffer.append(m)
+            return Fusion.INITIALISED if self._try_init() else Fusion.BUFFERED
+        x, p = propagate(self.x, self.P, stamp - self.stamp, self.k, self.q, self.max_dt)
+        s = p[:3, :3] + m.R
+        s[0, 0] += _R_FLOOR_M2
+        s[1, 1] += _R_FLOOR_M2
+        s[2, 2] += _R_FLOOR_M2
+        s_inv = _inv3(s)
+        y = m.z - x[:3]
+        d2 = float(s_inv.dot(y).dot(y))
+        if d2 > self.gate_chi2:
+            self.n_rejected += 1
+            self.rejected_stamps.append(stamp)
+            self._rejects.append(m)
+            if len(self._rejects) >= self.max_rejects:
+                self.n_reinit += 1
+                self.x = self.P = None
+                self._buffer = self._rejects[-self.init_frames :]
+                self._rejects = []
+                self.n_fused = 0
+                if self._try_init():
+                    return Fusion.REINITIALISED
+            return Fusion.REJECTED
+        self._rejects = []
+        kg = p[:, :3] @ s_inv  # (6, 3)
+        ikh = _EYE6.copy()
+        ikh[:, :3] -= kg
+        self.x = x + kg @ y
+        self.P = ikh @ p @ ikh.T + kg @ (s - p[:3, :3]) @ kg.T  # Joseph form
+        self.stamp = stamp
+        self.n_fused += 1
+        self.n_fused_total += 1
+        return Fusion.ACCEPTED
+
+    def estimate(self) -> BallEstimate | None:
+        """The state at the latest fused measurement's capture stamp; None before initialisation."""
+        if self.x is None:
+            return None
+        pos, vel, cov = self.x[:3].copy(), self.x[3:].copy(), self.P.copy()
+        for a in (pos, vel, cov):
+            a.setflags(write=False)  # the same estimate goes to several readers
+        return BallEstimate(
+            stamp=self.stamp, position=pos, velocity=vel, covariance=cov, n_measurements=self.n_fused
+        )

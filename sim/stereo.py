@@ -1,0 +1,374 @@
+"""The simulated stereo rig: measurement model, detector faults, latency, occlusion -> the EKF.
+
+Simulation only (a real tracker lives in ``hardware/``); the estimator it feeds is the
+framework's (:class:`harness.estimation.BallKalmanFilter`, through
+:class:`harness.estimation.Measurement`).
+
+* :class:`StereoCamera` -- the measurement model of a calibrated stereo rig (static parameters,
+  randomness passed in). First-order stereo triangulation error: a disparity error moves the
+  triangulated point along the viewing ray, an image-plane error moves it across, so in the rig
+  frame (optical axis ``a``, depth ``Z = (p - rig) . a``)
+
+      sigma_depth   = Z^2 sigma_d / (f b)    (parameters.md: 6.4 mm at 4 m)
+      sigma_lateral = Z   sigma_d / f        (parameters.md: 1.6 mm at 4 m)
+
+  and the noise is ``L xi`` with ``xi ~ N(0, I3)`` and columns of ``L``: ``(r / Z) sigma_depth``
+  (along the ray r = p - rig, unit forward component), ``e_left sigma_lateral``,
+  ``e_up sigma_lateral``. ``R = L L^T`` is exactly the covariance of the injected noise (the
+  filter is told the truth about its sensor; dropouts and outliers are not in R). The same
+  disparity sigma is used for the image-plane centroid noise, as in parameters.md.
+  Dropouts and outliers are *not* the camera's business: :class:`StereoPerception` injects them.
+
+* :class:`StereoPerception` -- the per-trial stateful shell the simulator backend drives: it
+  receives the true ball state at each capture time plus an occlusion flag (the backend
+  ray-casts from :meth:`StereoCamera.camera_positions`), injects dropouts/outliers, delays each
+  measurement by the latency, and answers ``estimate(t_now)`` with what would be known at
+  ``t_now``: the measurements available by then, sorted by capture stamp, fed to the filter
+  (so only a frame overtaken across two ``estimate`` calls is lost as stale).
+  ``perfect=True`` bypasses all of it (no noise, occlusion, dropout or latency): the truth of
+  the latest capture at or before ``t_now``, zero covariance -- a debug switch for controllers.
+
+Random numbers: every capture draws the same fixed set of variates (3 uniforms, 3 + 3 normals)
+whatever happens to the frame, so configurations that differ in occlusion, dropout rate or
+filter model see identical noise on the frames they share (paired comparisons).
+
+Defaults (see :class:`PerceptionConfig`, the ``backend.perception`` keys) come from
+parameters.md's Perception section; the values marked *assumption* have no public figure:
+sweep them.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from harness.ball import BallParams
+from harness.estimation import FILTER_MODELS, BallKalmanFilter, FilterConfig, Measurement
+from harness.protocols import BallEstimate
+
+_MIN_DEPTH_M = 0.1  # a ball nearer than this to the rig plane (or behind it) is out of view
+_FILTER = FilterConfig()  # the estimator's defaults (one source)
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Hydra schema ``backend.perception`` (scalars only; tuples as x/y/z fields)."""
+
+    perfect: bool = False  # debug: estimate = truth of the latest capture, zero cov, no latency
+    rate_hz: float = 125.0  # stereo frame rate (parameters.md: ~125 Hz in related Google setups)
+    latency_s: float = 0.006  # capture -> available: 5 ms processing (paper) + ~1 ms transport (assumption)
+    latency_jitter_s: float = 0.0  # extra uniform [0, jitter] delay per frame (assumption; > 1/rate reorders)
+    random_phase: bool = False  # True: the frame grid has a per-trial random phase w.r.t. release
+    focal_px: float = 1250.0  # parameters.md
+    baseline_m: float = 1.0  # parameters.md
+    disparity_sigma_px: float = 0.5  # parameters.md (also used as the centroid noise)
+    rig_x: float = -1.2  # m, stereo rig centre behind the robot (assumption: then the head and
+    rig_y: float = 0.0  # m   arm occlude the last ~50-150 ms before the catch, parameters.md)
+    rig_z: float = 1.9  # m   and above it (shoulder ~1.04 m), looking along +x at the thrower
+    rig_pitch_deg: float = 12.0  # optical axis tilted down from +x, toward the mid-flight ball (assumption)
+    dropout_prob: float = 0.02  # per frame, detector misses the ball (assumption)
+    outlier_prob: float = 0.01  # per frame, detector locks onto something else (assumption)
+    outlier_sigma_m: float = 0.2  # std of an outlier's offset from the ball (assumption)
+    noise_scale: float = 1.0  # multiplies all noise (0: exact measurements, still latency/dropouts)
+    # the EKF (harness.estimation.FilterConfig: defaults and meaning)
+    process_accel_sigma: float = _FILTER.process_accel_sigma  # m/s^2
+    gate_chi2: float = _FILTER.gate_chi2
+    filter_model: str = _FILTER.model  # "drag" | "ballistic"
+    init_frames: int = _FILTER.init_frames
+    max_rejects: int = _FILTER.max_rejects
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming ``perception.<field>`` and its allowed range."""
+        ranges: dict[str, tuple[float, float, bool]] = {
+            # name: (lo, hi, lo_open)
+            "rate_hz": (0.0, 10_000.0, True),
+            "latency_s": (0.0, 1.0, False),
+            "latency_jitter_s": (0.0, 1.0, False),
+            "focal_px": (0.0, 1e6, True),
+            "baseline_m": (0.0, 10.0, True),
+            "disparity_sigma_px": (0.0, 100.0, False),
+            "rig_x": (-100.0, 100.0, False),
+            "rig_y": (-100.0, 100.0, False),
+            "rig_z": (-100.0, 100.0, False),
+            "rig_pitch_deg": (-89.0, 89.0, False),
+            "dropout_prob": (0.0, 1.0, False),
+            "outlier_prob": (0.0, 1.0, False),
+            "outlier_sigma_m": (0.0, 100.0, False),
+            "noise_scale": (0.0, 1000.0, False),
+            "process_accel_sigma": (0.0, 1000.0, True),
+            "gate_chi2": (0.0, 1e12, True),
+            "init_frames": (2, 50, False),
+            "max_rejects": (1, 100_000, False),
+        }
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("perfect", "random_phase"):
+                if not isinstance(value, bool):
+                    raise ValueError(f"perception.{f.name} must be a bool, got {value!r}")
+                continue
+            if f.name == "filter_model":
+                if value not in FILTER_MODELS:
+                    raise ValueError(f"perception.filter_model must be one of {list(FILTER_MODELS)}, got {value!r}")
+                continue
+            lo, hi, lo_open = ranges[f.name]
+            integral = f.name in ("init_frames", "max_rejects")
+            ok_type = (
+                isinstance(value, int) and not isinstance(value, bool)
+                if integral
+                else isinstance(value, (int, float)) and not isinstance(value, bool)
+            )
+            lo_s = "(" if lo_open else "["
+            if not ok_type or not math.isfinite(value) or not (
+                (lo < value if lo_open else lo <= value) and value <= hi
+            ):
+                kind = "an integer" if integral else "a number"
+                raise ValueError(
+                    f"perception.{f.name} must be {kind} in {lo_s}{lo}, {hi}], got {value!r}"
+                )
+
+
+    def make_filter(self, ball: BallParams) -> BallKalmanFilter:
+        """The framework EKF with this rig's filter settings (frame period = 1 / rate_hz)."""
+        filt = FilterConfig(self.filter_model, self.process_accel_sigma, self.gate_chi2, self.init_frames, self.max_rejects)
+        return BallKalmanFilter(ball, filt, 1.0 / self.rate_hz)
+
+
+# --------------------------------------------------------------------------------------------
+# Measurement model
+# --------------------------------------------------------------------------------------------
+
+
+class StereoCamera:
+    """First-order stereo triangulation noise model of a rig looking along +x, pitched down.
+
+    Rig frame axes (world): ``axis`` (optical, forward), ``left`` (+y, the baseline direction),
+    ``up``. Static parameters only; ``measure`` takes the generator.
+    """
+
+    def __init__(
+        self,
+        position: np.ndarray,
+        pitch_deg: float,
+        focal_px: float,
+        baseline_m: float,
+        disparity_sigma_px: float,
+        noise_scale: float = 1.0,
+    ) -> None:
+        self.position = np.asarray(position, dtype=float).reshape(3)
+        c, s = math.cos(math.radians(pitch_deg)), math.sin(math.radians(pitch_deg))
+        self.axis = np.array([c, 0.0, -s])  # pitched down by pitch_deg
+        self.left = np.array([0.0, 1.0, 0.0])
+        self.up = np.array([s, 0.0, c])
+        self.focal_px = float(focal_px)
+        self.baseline_m = float(baseline_m)
+        self.sigma_px = float(disparity_sigma_px) * float(noise_scale)
+
+    @classmethod
+    def from_config(cls, cfg: PerceptionConfig) -> StereoCamera:
+        return cls(
+            np.array([cfg.rig_x, cfg.rig_y, cfg.rig_z]),
+            cfg.rig_pitch_deg,
+            cfg.focal_px,
+            cfg.baseline_m,
+            cfg.disparity_sigma_px,
+            cfg.noise_scale,
+        )
+
+    def camera_positions(self) -> np.ndarray:
+        """(2, 3) optical centres (left camera first): rig +- baseline/2 along the rig's y."""
+        h = 0.5 * self.baseline_m * self.left
+        return np.stack([self.position + h, self.position - h])
+
+    def depth(self, p: np.ndarray) -> float:
+        """Depth Z (m) of world point ``p`` along the optical axis."""
+        return float((np.asarray(p, dtype=float) - self.position) @ self.axis)
+
+    def in_view(self, p: np.ndarray) -> bool:
+        """In front of the rig (no field-of-view limit is modelled)."""
+        return self.depth(p) > _MIN_DEPTH_M
+
+    def noise_factor(self, p: np.ndarray) -> np.ndarray:
+        """(3, 3) ``L`` with noise = ``L @ xi``, ``xi ~ N(0, I3)``; ``R = L L^T``. Needs in_view."""
+        r = np.asarray(p, dtype=float) - self.position
+        z = float(r @ self.axis)
+        sig_lat = z * self.sigma_px / self.focal_px
+        sig_depth = z * z * self.sigma_px / (self.focal_px * self.baseline_m)
+        lmat = np.empty((3, 3))
+        lmat[:, 0] = r * (sig_depth / z)
+        lmat[:, 1] = self.left * sig_lat
+        lmat[:, 2] = self.up * sig_lat
+        return lmat
+
+    def covariance(self, p: np.ndarray) -> np.ndarray:
+        """(3, 3) measurement covariance R at world point ``p``."""
+        lmat = self.noise_factor(p)
+        return lmat @ lmat.T
+
+    def measure(self, p_true: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Noisy triangulated position (3,) and its covariance R (3, 3). Draws 3 normals.
+
+        Dropouts, outliers and occlusion are handled by :class:`StereoPerception`, not here.
+        """
+        xi = rng.standard_normal(3)
+        lmat = self.noise_factor(p_true)
+        return np.asarray(p_true, dtype=float) + lmat @ xi, lmat @ lmat.T
+
+
+# --------------------------------------------------------------------------------------------
+# The per-trial shell
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PerceptionStats:
+    """Per-trial perception counters (what a trial record stores)."""
+
+    frames: int  # capture calls
+    occluded: int  # a camera ray was blocked (backend's ray cast)
+    out_of_view: int  # ball behind / too near the rig plane
+    dropped: int  # detector dropouts
+    outliers_injected: int  # measurements replaced by an outlier (sim only)
+    gated: int  # measurements rejected by the Mahalanobis gate (all causes)
+    outliers_rejected: int  # gated measurements that were injected outliers (sim only)
+    stale: int  # arrived after a newer frame had been processed: dropped
+    fused: int  # measurements used by the filter (initialisation + updates)
+    reinits: int  # track re-initialisations after max_rejects consecutive gated frames
+
+
+class StereoPerception:
+    """Stateful per-trial perception: the simulator backend drives ``capture`` and asks
+    ``estimate(t_now)`` for each control tick's observation.
+
+    The backend should call ``capture`` only while the ball is in flight (t > 0); frames of a
+    ball at rest in the thrower would seed a wrong track (recovered by re-initialisation after
+    ``max_rejects`` frames).
+    """
+
+    def __init__(self, cfg: PerceptionConfig, ball: BallParams) -> None:
+        self.cfg = cfg
+        self.ball = ball
+        self.camera = StereoCamera.from_config(cfg)
+        self.filter = cfg.make_filter(ball)
+        self.reset(np.random.default_rng(0))
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start a trial: clear the track and counters; ``rng`` supplies all of its randomness."""
+        self.rng = rng
+        self.phase_s = float(rng.uniform(0.0, 1.0 / self.cfg.rate_hz)) if self.cfg.random_phase else 0.0
+        self.filter.reset()
+        self._pending: list[tuple[float, int, Measurement]] = []  # heap of (available at, seq, m)
+        self._seq = 0
+        self._truth: tuple[float, np.ndarray, np.ndarray] | None = None  # perfect mode
+        self._perfect_buffer: list[tuple[float, np.ndarray, np.ndarray]] = []
+        self._cached: BallEstimate | None = None
+        self._dirty = False
+        self.frames = 0
+        self.occluded = 0
+        self.out_of_view = 0
+        self.dropped = 0
+        self.outliers_injected = 0
+        self._outlier_stamps: set[float] = set()
+
+    def camera_positions(self) -> np.ndarray:
+        """(2, 3) optical centres for the backend's occlusion ray casts."""
+        return self.camera.camera_positions()
+
+    def frame_times(self, t_start: float, t_end: float) -> np.ndarray:
+        """Capture times in (t_start, t_end] on the frame grid ``phase + n / rate_hz``."""
+        rate = self.cfg.rate_hz
+        n0 = math.floor((t_start - self.phase_s) * rate + 1e-9) + 1
+        n1 = math.floor((t_end - self.phase_s) * rate + 1e-9)
+        if n1 < n0:
+            return np.empty(0)
+        return self.phase_s + np.arange(n0, n1 + 1) / rate
+
+    def capture(self, t: float, p_true: np.ndarray, v_true: np.ndarray, occluded: bool) -> None:
+        """A frame captured at ``t`` of the true ball; available at ``t + latency``."""
+        self.frames += 1
+        if self.cfg.perfect:
+            self._perfect_buffer.append(
+                (float(t), np.array(p_true, dtype=float), np.array(v_true, dtype=float))
+            )
+            return
+        cfg = self.cfg
+        u = self.rng.random(3)  # dropout, outlier, latency jitter
+        xi_out = self.rng.standard_normal(3)
+        if occluded:
+            self.rng.standard_normal(3)  # keep the stream aligned across configurations
+            self.occluded += 1
+            return
+        if not self.camera.in_view(p_true):
+            self.rng.standard_normal(3)
+            self.out_of_view += 1
+            return
+        z, r = self.camera.measure(p_true, self.rng)
+        if u[0] < cfg.dropout_prob:
+            self.dropped += 1
+            return
+        is_outlier = bool(u[1] < cfg.outlier_prob)
+        if is_outlier:
+            z = z + (cfg.outlier_sigma_m * cfg.noise_scale) * xi_out
+            self.outliers_injected += 1
+            self._outlier_stamps.add(float(t))
+        avail = float(t) + cfg.latency_s + cfg.latency_jitter_s * float(u[2])
+        heapq.heappush(self._pending, (avail, self._seq, Measurement(float(t), z, r)))
+        self._seq += 1
+
+    def estimate(self, t_now: float) -> BallEstimate | None:
+        """Fuse every measurement available by ``t_now``; the estimate, or None (no track yet)."""
+        if self.cfg.perfect:
+            return self._perfect_estimate(t_now)
+        pending = self._pending
+        if pending and pending[0][0] <= t_now + 1e-12:
+            batch = []
+            while pending and pending[0][0] <= t_now + 1e-12:
+                batch.append(heapq.heappop(pending))
+            batch.sort(key=lambda item: item[2].stamp)  # capture-time order
+            update = self.filter.update
+            for _, _, m in batch:
+                update(m)
+            self._dirty = True
+        if self._dirty:
+            self._cached = self.filter.estimate()
+            self._dirty = False
+        return self._cached
+
+    def _perfect_estimate(self, t_now: float) -> BallEstimate | None:
+        buf = self._perfect_buffer
+        i = 0
+        while i < len(buf) and buf[i][0] <= t_now + 1e-12:
+            i += 1
+        if i:
+            self._truth = buf[i - 1]
+            del buf[:i]
+        if self._truth is None:
+            return None
+        t, p, v = self._truth
+        return BallEstimate(
+            stamp=t,
+            position=p.copy(),
+            velocity=v.copy(),
+            covariance=np.zeros((6, 6)),
+            n_measurements=self.frames - len(buf),
+        )
+
+    def stats(self) -> PerceptionStats:
+        f = self.filter
+        return PerceptionStats(
+            frames=self.frames,
+            occluded=self.occluded,
+            out_of_view=self.out_of_view,
+            dropped=self.dropped,
+            outliers_injected=self.outliers_injected,
+            gated=f.n_rejected,
+            outliers_rejected=sum(s in self._outlier_stamps for s in f.rejected_stamps),
+            stale=f.n_stale,
+            fused=f.n_fused_total,
+            reinits=f.n_reinit,
+        )
