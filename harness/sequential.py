@@ -32,12 +32,19 @@ CSs for pi and theta at alpha/2 each bound delta at every n simultaneously (prob
 >= 1 - alpha), and both decisions are read from that one statement.
 
 Everything is a pure function of counts, apart from :class:`SequentialStop`, a small state
-object the run loop feeds one record at a time::
+object the run loop feeds one record at a time. Wiring it into a run (``stop.*`` config group,
+schema :class:`StopConfig`; a run-size key like ``trials``, so not part of the config hash)::
 
-    stopper = SequentialStop(StopConfig(halfwidth=0.03), reference=None)
-    for record in ...:
+    reference = outcomes_by_trial(read_trials(cfg.paired)) if cfg.paired else None
+    stopper = SequentialStop(cfg, reference)
+    stopper.extend(zip(done.trial, done.caught, reachable_mask(done)))   # a resumed run's trials
+    for throw in todo:
+        if stopper.decision().stop:
+            break
+        record = run_trial(...)
         decision = stopper.add(record.trial, record.caught, counted=record.outcome != "unreachable")
         if decision.stop:
+            log.info(decision.message)
             break
 """
 
@@ -48,8 +55,11 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
 from scipy.optimize import brentq
 from scipy.special import betaln, xlog1py, xlogy
+
+from harness.stats import reachable_mask
 
 __all__ = [
     "RateSequence",
@@ -61,6 +71,7 @@ __all__ = [
     "rate_sequence",
     "paired_sequence",
     "stop_decision",
+    "outcomes_by_trial",
 ]
 
 # --------------------------------------------------------------------------------------------
@@ -336,3 +347,10 @@ class SequentialStop:
     def decision(self) -> StopDecision:
         caught, n, a_only, b_only, pairs = self._counts
         return stop_decision(self.cfg, caught, n, (a_only, b_only, pairs) if self.cfg.paired else None)
+
+
+def outcomes_by_trial(trials: pd.DataFrame) -> dict[int, bool]:
+    """trial -> caught for the reachable trials of a run's records (columns ``trial``,
+    ``caught``, ``outcome``): the ``reference`` of :class:`SequentialStop` for ``stop.paired``."""
+    keep = reachable_mask(trials)
+    return {int(t): bool(c) for t, c in zip(trials["trial"][keep], trials["caught"][keep])}

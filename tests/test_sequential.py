@@ -10,8 +10,11 @@ import numpy as np
 import pytest
 from scipy.stats import beta as beta_dist
 
+import pandas as pd
+
 from harness.sequential import (
     SequentialStop,
+    outcomes_by_trial,
     StopConfig,
     log_mixture_martingale,
     paired_sequence,
@@ -212,3 +215,9 @@ def test_sequential_stop_pairs_only_trials_the_reference_ran():
     assert d.paired.b_only == 0 and d.paired.a_only == sum(1 for u in range(t + 1) if u % 3 == 0)
     with pytest.raises(ValueError, match="reference"):
         SequentialStop(StopConfig(paired="outputs/ref"))
+
+
+def test_reference_outcomes_from_a_runs_records_leave_out_unreachable_throws():
+    frame = pd.DataFrame({"trial": [0, 1, 2, 3], "caught": [True, False, False, True],
+                          "outcome": ["caught", "missed", "unreachable", "caught"]})
+    assert outcomes_by_trial(frame) == {0: True, 1: False, 3: True}
