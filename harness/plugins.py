@@ -119,5 +119,9 @@ def discover() -> Registry:
     """The registry filled by every installed plugin's ``register`` (loaded once per process)."""
     registry = Registry()
     for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
-        registry.load_plugin(ep.name, ep.load())
+        try:
+            register = ep.load()
+        except Exception as exc:  # a broken plugin is named, not silently skipped
+            raise PluginError(f"plugin {ep.name!r} ({ep.value}) failed to import: {type(exc).__name__}: {exc}") from exc
+        registry.load_plugin(ep.name, register)
     return registry

@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import ast
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -142,7 +143,8 @@ def test_every_plugin_is_an_entry_point_that_registers():
     for entry in registry.entries():
         assert entry.load() is not None  # the target exists
         if entry.kind in plugins.CONFIGURABLE:
-            entry.schema()  # the schema's defaults validate
+            assert dataclasses.is_dataclass(entry.schema), entry  # a frozen config dataclass
+            assert entry.schema.__dataclass_params__.frozen, entry
     names = {e.name for e in registry.entries(plugins.CONTROLLER)}
     assert {"hold", "sqp", "bgs"} <= names
     assert "sim" in {e.name for e in registry.entries(plugins.BACKEND)}
