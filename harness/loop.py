@@ -327,6 +327,7 @@ def run_trial(
         velocity_violations=m.velocity_violations if m else 0,
         acceleration_violations=m.acceleration_violations if m else 0,
         controller_mode=stats.mode if stats else "",
+        switch_time_s=stats.switch_time_s if stats else float("nan"),
         n_solves=len(solve_ms),
         solve_ms_median=float(np.median(solve_ms)) if solve_ms.size else float("nan"),
         solve_ms_max=float(np.max(solve_ms)) if solve_ms.size else float("nan"),

@@ -149,6 +149,7 @@ class ControllerStats:
     status_counts: dict[str, int] = field(default_factory=dict)
     mode: str = ""  # e.g. the SQP catch mode chosen ("left"/"right"), the policy phase
     failed: bool = False  # True: the controller never produced a usable plan
+    switch_time_s: float = float("nan")  # s, a phased controller's hand-over time (nan: none)
     # s, the planner latency applied to each solve (measured wall time, the modelled budget or a
     # drawn one): when its plan became usable after the observation it was planned from
     latencies_s: list[float] = field(default_factory=list)

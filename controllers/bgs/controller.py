@@ -177,6 +177,15 @@ class BGSController:
         self._command = Command(q=np.clip(q, self.limits.q_min, self.limits.q_max), qd=np.zeros(7))
         self._stats = ControllerStats(mode="no_ball")
 
+    def take_over(self, recent: list[Observation], command: Command) -> None:
+        """Start mid-trial, after ``reset``: a phased controller (controllers/hybrid) hands over
+        with the observations of the ticks before this one (oldest first; they fill the joint
+        history) and the command in force (integration continues from it, not from rest)."""
+        for obs in recent[-self.arch.n_hist:]:
+            self.inputs.assemble(obs)
+        self._command = Command(q=np.clip(np.asarray(command.q, float), self.limits.q_min, self.limits.q_max),
+                                qd=np.asarray(command.qd, float).copy())
+
     def act(self, obs: Observation) -> Command:
         t0 = time.perf_counter()
         qd_des = self.policy_velocity(obs)

@@ -60,7 +60,9 @@ Case 2 written smoothly (the design choice)
 
 Objective (eq. ocp_obj_dt):  ``sum_k (lam dt[k] + ||dqd[k]||^2) + Psi``, with
 ``Psi = w_p psi_p + w_v psi_v`` and ``psi_v = ||R_h^T J_v(q) qd - (0, v_c, 0)||^2``
-(eq. term_vel), all evaluated at x[N].
+(eq. term_vel), all evaluated at x[N]. The weights ``(w_p, w_v, lam, v_c)`` are NLP parameters
+(``p[LAYOUT.weights]``, :class:`CostWeights`), not constants: one compiled solver serves every
+weight setting, which is what lets a tuner try a new candidate without generating C.
 """
 
 from __future__ import annotations
@@ -338,14 +340,41 @@ class ProblemSpec:
 
 
 class ParamLayout:
-    """Offsets in the NLP parameter vector p = (q0, qd0, t0, stamp, ball coefficients)."""
+    """Offsets in the NLP parameter vector p = (q0, qd0, t0, stamp, ball coefficients, cost weights)."""
 
     q0 = slice(0, 7)
     qd0 = slice(7, 14)
     t0 = 14
     stamp = 15
     coef = slice(16, 16 + N_COEF)  # (POLY_DEGREE + 1, 3) row-major: c0, c1, c2, c3
-    size = 16 + N_COEF
+    weights = slice(16 + N_COEF, 20 + N_COEF)  # CostWeights.as_array(): (w_p, w_v, lam, v_c)
+    size = 20 + N_COEF
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """The objective's weights, NLP *parameters* (not constants): one compiled solver serves
+    every value (a tuner changes them per candidate with :meth:`CatchProblem.set_weights`;
+    the definition hash, hence the compiled library, ignores them)."""
+
+    w_p: float  # soft pose weight
+    w_v: float  # soft terminal-velocity weight
+    lam: float  # time weight lambda
+    v_c: float  # m/s, catching speed along head y
+
+    NAMES = ("w_p", "w_v", "lam", "v_c")
+
+    @staticmethod
+    def of(spec: "ProblemSpec") -> "CostWeights":
+        return CostWeights(spec.w_p, spec.w_v, spec.lam, spec.v_c)
+
+    def validate(self) -> None:
+        vals = self.as_array()
+        if not np.all(np.isfinite(vals)) or self.w_p < 0 or self.w_v < 0 or self.lam <= 0 or abs(self.v_c) > 5.0:
+            raise ValueError(f"cost weights need finite w_p >= 0, w_v >= 0, lam > 0, |v_c| <= 5, got {self}")
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.w_p, self.w_v, self.lam, self.v_c], dtype=float)
 
 
 LAYOUT = ParamLayout
@@ -368,6 +397,7 @@ class CatchProblem:
 
     def __init__(self, robot: Any, spec: ProblemSpec):
         self.spec = spec
+        self.weights = CostWeights.of(spec)  # values of p[LAYOUT.weights] in params()
         self.n = spec.n_stages
         self.qdd_a = np.asarray(robot.qdd_max, dtype=float) * spec.acc_scale
         self.qd_max = np.asarray(robot.qd_max, dtype=float) * spec.vel_scale
@@ -386,6 +416,8 @@ class CatchProblem:
         stamp = p[LAYOUT.stamp]
         coef = ca.reshape(p[LAYOUT.coef], 3, POLY_DEGREE + 1).T  # row j = c_j
         coef_rows = [coef[j, :].T for j in range(POLY_DEGREE + 1)]
+        weights = p[LAYOUT.weights]
+        w_p, w_v, lam, v_c = (weights[i] for i in range(len(CostWeights.NAMES)))
 
         x = ca.vertcat(q0, qd0, t0)
         f = 0
@@ -393,7 +425,7 @@ class CatchProblem:
         for k in range(n):
             u = w[k * N_U : (k + 1) * N_U]
             dqd, dt = u[:N_Q], u[N_Q]
-            f = f + sp.lam * dt + ca.sumsqr(dqd)
+            f = f + lam * dt + ca.sumsqr(dqd)
             a = ca.DM(self.qdd_a)
             g_acc += [dqd - a * dt, -dqd - a * dt]
             hi, lo = stage_position_extrema(x[:N_Q], x[N_Q : 2 * N_Q], dqd, self.qdd_a)
@@ -411,9 +443,9 @@ class CatchProblem:
         dp = ph - pb
         align = ca.dot(yh, vbn)
         psi_p = ca.sumsqr(dp) + (1 - align)
-        vrel = ca.mtimes(Rh.T, vh) - ca.DM([0.0, sp.v_c, 0.0])
+        vrel = ca.mtimes(Rh.T, vh) - ca.vertcat(0.0, v_c, 0.0)
         psi_v = ca.sumsqr(vrel)
-        f = f + sp.w_p * psi_p + sp.w_v * psi_v
+        f = f + w_p * psi_p + w_v * psi_v
 
         horizon = tf - t0
         g_end = [ca.sumsqr(dp), align]
@@ -474,7 +506,7 @@ class CatchProblem:
         dqds = ca.vertcat(*[w[k * N_U : k * N_U + N_Q] for k in range(n)])
         e_ori = yh - vbn
         self.ls_residual = ca.vertcat(
-            dqds, math.sqrt(sp.w_p) * dp, math.sqrt(sp.w_p / 2.0) * e_ori, math.sqrt(sp.w_v) * vrel
+            dqds, ca.sqrt(w_p) * dp, ca.sqrt(w_p / 2.0) * e_ori, ca.sqrt(w_v) * vrel
         )
         self.gn_position_residual = dp  # g[catch_position] = ||dp||^2
         self.gn_orientation_residual = e_ori  # g[catch_orientation] = 1 - 1/2 ||e_ori||^2
@@ -497,7 +529,13 @@ class CatchProblem:
         p[LAYOUT.t0] = t0
         p[LAYOUT.stamp] = ball.stamp
         p[LAYOUT.coef] = np.asarray(ball.coef, dtype=float).ravel()
+        p[LAYOUT.weights] = self.weights.as_array()
         return p
+
+    def set_weights(self, weights: CostWeights) -> None:
+        """New objective weights for the following solves (parameters: nothing is rebuilt)."""
+        weights.validate()
+        self.weights = weights
 
     def mode_bounds(self, mode: str, offset_m: float) -> tuple[np.ndarray, np.ndarray]:
         """(lbg, ubg) with the catch mode pinned: "left" = p_h.y - q[0] >= offset_m,
@@ -537,7 +575,8 @@ class CatchProblem:
         h.update(ca.Function("ls", [self.w_sym, self.p_sym], [self.ls_residual]).serialize().encode())
         for arr in (self.lbg, self.ubg, self.lbw, self.ubw):
             h.update(np.ascontiguousarray(arr).tobytes())
-        h.update(json.dumps(asdict(self.spec), sort_keys=True).encode())
+        static = {k: v for k, v in asdict(self.spec).items() if k not in CostWeights.NAMES}  # weights: parameters
+        h.update(json.dumps(static, sort_keys=True).encode())
         h.update(json.dumps(extra or {}, sort_keys=True, default=str).encode())
         h.update(ca.__version__.encode())
         return h.hexdigest()[:20]

@@ -65,6 +65,7 @@ from controllers.sqp.problem import (
     N_U,
     BallPrediction,
     CatchProblem,
+    CostWeights,
     Plan,
 )
 
@@ -541,6 +542,16 @@ class CatchPlanner:
                 q_f = res.plan.q_f
                 p_h, _ = self.robot.fk(q_f)
                 self.nominal[which] = (q_f.copy(), float(p_h[1] - q_f[0]), float(p_h[0]))
+
+    def set_cost_weights(self, weights: CostWeights) -> None:
+        """New objective weights (NLP parameters) for this planner and its seed planner; the
+        nominal catches the first-plan guesses come from are re-solved (three solves; no
+        rebuild, no new compiled code)."""
+        self.problem.set_weights(weights)
+        if self.seed_planner is not None:
+            self.seed_planner.set_cost_weights(weights)
+        self.nominal = {}
+        self._build_nominal()
 
     def guess_q(self, which: str, p_catch: np.ndarray) -> np.ndarray:
         """Joint guess for a head at ``p_catch`` (world) in mode ``which``."""
