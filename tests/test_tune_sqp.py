@@ -89,3 +89,54 @@ def test_sqp_tunable_rejects_what_it_cannot_tune():
         SQPTunable(SQPConfig(), params=("n_stages",))
     with pytest.raises(ConfigError, match=r"tune\.tunable\.params\.w_p: init must be in"):
         SQPTunable(SQPConfig(w_p=5000.0), params=("w_p",))
+
+
+def test_context_features_on_a_known_flight():
+    from controllers.sqp.contextual import FEATURE_CENTRE, FEATURE_SCALE, context_features
+    from harness.protocols import BallEstimate, Observation
+
+    g = np.array([0.0, 0.0, -9.81])
+    p0, v0 = np.array([3.0, 0.2, 1.5]), np.array([-5.0, 0.1, 1.0])
+    t_c = (3.0 - 0.2) / 5.0  # reaches x = 0.2 m after 0.56 s
+    p_c = p0 + v0 * t_c + 0.5 * g * t_c**2
+    obs = Observation(t=0.1, q=np.zeros(7), qd=np.zeros(7), joint_stamp=0.1,
+                      ball=BallEstimate(0.1, p0, v0, np.eye(6), 6), proximity=False)
+    raw = context_features(obs, Predictor("ballistic")) * FEATURE_SCALE + FEATURE_CENTRE
+    assert raw[0] == pytest.approx(p_c[1], abs=0.01) and raw[1] == pytest.approx(p_c[2], abs=0.06)
+    assert raw[2] == pytest.approx(t_c, abs=0.011) and raw[3] == pytest.approx(np.linalg.norm(v0))
+
+
+def test_contextual_sqp_retunes_once_per_throw_before_the_first_plan(robot):
+    from controllers.sqp.contextual import ContextPolicy, ContextualSQPTunable
+    from harness.protocols import BallEstimate, Observation
+
+    base = SQPConfig()
+    tunable = ContextualSQPTunable(base, params=("w_p", "lam", "cradle_t_s"))
+    theta0 = tunable.space().init
+    start = ContextPolicy(theta0, tunable.box()).values(np.array([0.3, -0.5, 1.0, 0.2]))
+    assert np.allclose(start, [base.w_p, base.lam, base.cradle_t_s], rtol=0.15)  # θ0 ≈ the untuned SQP
+    theta = theta0.copy()
+    theta[-3] += 2.0  # b for w_p: a different weight for every throw
+    theta[0] = 1.0  # W[w_p, intercept_y]: and one that depends on the throw
+    factory = tunable.bind(robot, Predictor("ballistic"))
+    ctrl = factory.controller(theta)
+    home = np.asarray(robot.home, float)
+
+    def obs(t, n):
+        ball = BallEstimate(t, np.array([3.5, 0.1, 1.2]), np.array([-5.0, 0.0, 2.5]), np.eye(6), n)
+        return Observation(t=t, q=home, qd=np.zeros(7), joint_stamp=t, ball=ball, proximity=False)
+
+    ctrl.reset(obs(0.0, 0))
+    ctrl.act(obs(0.04, base.min_measurements - 1))
+    assert ctrl.chosen == {} and ctrl.inner.stats().solve_times_s == []  # not yet, and SQP has not planned
+    ctrl.act(obs(0.048, base.min_measurements))
+    chosen = dict(ctrl.chosen)
+    assert set(chosen) == {"w_p", "lam", "cradle_t_s"} and chosen["w_p"] > 2 * base.w_p
+    assert ctrl.inner.config.w_p == chosen["w_p"] and ctrl.inner.planner.problem.weights.w_p == chosen["w_p"]
+    assert ctrl.inner.cradle.params.t_s == chosen["cradle_t_s"]
+    ctrl.act(obs(0.056, base.min_measurements + 1))
+    assert ctrl.chosen == chosen  # once per throw
+    assert ctrl.stats().status_counts["contextualised"] == 1
+    ctrl.reset(obs(0.0, 0))  # the next throw starts from the base config
+    assert ctrl.chosen == {} and ctrl.inner.config == base and ctrl.inner.planner.problem.weights.w_p == base.w_p
+    factory.close()

@@ -27,8 +27,10 @@ class HybridConfig:
 
     name: str = "hybrid"
     checkpoint: str = DEFAULT_CHECKPOINT  # the policy phase's checkpoint (its contents enter the config hash)
-    intercept: Any = field(default_factory=dict)  # a controller config node (_target_ + fields): the SQP
-    policy: Any = field(default_factory=dict)  # a controller config node with take_over(): the BGS policy
+    # the phases: controller config nodes (_target_ + fields; the YAML composes sqp.yaml / bgs.yaml)
+    intercept: Any = field(default_factory=lambda: {"_target_": "controllers.sqp.SQPController"})
+    policy: Any = field(default_factory=lambda: {"_target_": "controllers.bgs.BGSController",
+                                                 "checkpoint": DEFAULT_CHECKPOINT})  # needs take_over()
     switch_rule: str = "time"  # "time" | "distance" | "either" | "both"
     switch_time_s: float = 0.15  # s, switch once the predicted closest approach is this close
     switch_distance_m: float = 0.5  # m, ... or the ball this close to the head

@@ -31,7 +31,8 @@ from controllers.sqp.controller import SQPController
 from controllers.sqp.tunable import BOUNDS, retune
 from harness.protocols import Command, ControllerStats, Observation
 from harness.records import atomic_write_text
-from harness.tune.space import ParamSpace, SpaceError, field_space
+from harness.config import to_domain
+from harness.tune.space import Param, ParamSpace, SpaceError, field_space
 
 FEATURES = ("intercept_y", "intercept_z", "time_to_intercept", "speed")
 # feature = (value - centre) / scale: typical throws map to about [-1, 1]
@@ -77,10 +78,64 @@ class ContextPolicy:
         return np.concatenate([np.zeros(space.dim * len(FEATURES)), np.log(z0 / (1.0 - z0))])
 
 
-class ContextualSQPController:
-    """An :class:`SQPController` re-tuned once per throw by a :class:`ContextPolicy`."""
+@dataclass(frozen=True)
+class ContextualSQPConfig:
+    """Hydra schema of ``controller=sqp_contextual``: a tuned context policy over an SQP config."""
 
-    def __init__(self, inner: SQPController, policy: ContextPolicy, catch_x_m: float = 0.2):
+    name: str = "sqp_contextual"
+    checkpoint: str = "conf/tune/tuned/contextual_sqp.json"  # the tuner's export (its contents enter the config hash)
+    sqp: Any = field(default_factory=dict)  # the SQP phase's config node (conf/controller/sqp.yaml)
+
+    def __post_init__(self) -> None:
+        if not str(self.checkpoint).endswith(".json"):
+            raise ValueError(f"controller.checkpoint must be a context policy .json (python -m harness.tune "
+                             f"tune=contextual_sqp writes best.json), got {self.checkpoint!r}")
+        if not isinstance(self.sqp, dict):
+            raise ValueError(f"controller.sqp must be an SQP controller config, got {self.sqp!r}")
+
+
+def load_context_policy(path: str | Path) -> tuple[ContextPolicy, float]:
+    """(policy, catch_x_m) from a tuner export (a relative path is also tried from the repository root)."""
+    p = Path(path)
+    if not p.exists() and not p.is_absolute():
+        p = Path(__file__).resolve().parents[2] / p
+    try:
+        doc = json.loads(p.read_text())
+        box = ParamSpace.of([Param(n, lo, hi, lo, bool(lg)) for n, lo, hi, lg in
+                             zip(doc["params"], doc["low"], doc["high"], doc["log"])], "controller.checkpoint")
+        theta = np.asarray(doc["theta"], float)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"controller.checkpoint: {path}: not a context policy ({type(exc).__name__}: {exc})") from None
+    if theta.size != box.dim * (len(FEATURES) + 1) or list(doc.get("features", [])) != list(FEATURES):
+        raise ValueError(f"controller.checkpoint: {path}: policy shape does not match {len(FEATURES)} features "
+                         f"x {box.dim} parameters")
+    return ContextPolicy(theta, box), float(doc.get("catch_x_m", 0.2))
+
+
+class ContextualSQPController:
+    """An :class:`SQPController` re-tuned once per throw by a :class:`ContextPolicy`.
+
+    Built by the composition root from :class:`ContextualSQPConfig` (``controller=sqp_contextual``)
+    or, by the tuner, :meth:`from_parts` around one shared SQP controller.
+    """
+
+    def __init__(self, config: ContextualSQPConfig, robot: Any, predictor: Any):
+        values = {k: v for k, v in config.sqp.items() if k != "_target_"}
+        inner = SQPController(to_domain(SQPConfig, values), robot, predictor)
+        policy, catch_x_m = load_context_policy(config.checkpoint)
+        unknown = sorted(set(policy.space.names) - set(BOUNDS))
+        if unknown:
+            raise ValueError(f"controller.checkpoint: {unknown} are not tunable SQP fields")
+        self._setup(inner, policy, catch_x_m)
+        self.name = config.name
+
+    @classmethod
+    def from_parts(cls, inner: SQPController, policy: ContextPolicy, catch_x_m: float = 0.2) -> "ContextualSQPController":
+        self = cls.__new__(cls)
+        self._setup(inner, policy, catch_x_m)
+        return self
+
+    def _setup(self, inner: SQPController, policy: ContextPolicy, catch_x_m: float) -> None:
         self.inner = inner
         self.base = inner.config
         self.policy = policy
@@ -121,8 +176,8 @@ class _ContextFactory:
     inner: SQPController
 
     def controller(self, x: np.ndarray) -> ContextualSQPController:
-        return ContextualSQPController(self.inner, ContextPolicy(np.asarray(x, float), self.tunable.box()),
-                                       self.tunable.catch_x_m)
+        return ContextualSQPController.from_parts(self.inner, ContextPolicy(np.asarray(x, float), self.tunable.box()),
+                                                 self.tunable.catch_x_m)
 
     def close(self) -> None:
         self.inner.close()

@@ -104,7 +104,7 @@ class TuneResult:
     best_iteration: int
     z: np.ndarray  # the strategy's current point (search coordinates)
     x: np.ndarray  # the same in natural values
-    best_x: np.ndarray | None  # natural values of the best evaluated point
+    best_x: np.ndarray | None  # natural values of the best point found by this invocation (None: none)
     run_dir: Path
 
 
@@ -138,13 +138,16 @@ def run_tuner(
     log_extra_columns: tuple[str, ...] = (),
     meta: dict | None = None,
     progress: bool = False,
+    best_tiebreak_reward: bool = False,
 ) -> TuneResult:
     """Run (or resume) a tuning run in ``run_dir`` (see the module docstring).
 
     ``start()`` is called for a fresh run only; ``restore(arrays)`` rebuilds the tunable from a
     checkpoint's arrays. ``log_base``: constant log columns (phase, backend, thrower, ...);
     ``meta``: constant metadata of every export. ``progress``: a bar over the iterations on stderr
-    (log lines print above it).
+    (log lines print above it). The best point is the one with the highest held-out catch rate
+    (the first to reach it); with ``best_tiebreak_reward`` equal catch rates are decided by the
+    held-out mean objective (for controllers that already catch everything).
     """
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -206,9 +209,12 @@ def run_tuner(
         tunable.export(run_dir / current_name, space.to_natural(strategy.estimate(state)), export_meta())
         save_state(run_dir, {**strategy.to_arrays(state), **tunable.arrays()}, extra, log_text)
 
-    def maybe_best(rate: float) -> None:
-        if rate > extra["best_catch_rate"]:
+    def maybe_best(rate: float, reward: float) -> None:
+        best_reward = extra.get("best_eval_reward", -math.inf)
+        tie_won = best_tiebreak_reward and rate == extra["best_catch_rate"] and math.isfinite(reward) and reward > best_reward
+        if rate > extra["best_catch_rate"] or tie_won:
             extra["best_catch_rate"] = rate
+            extra["best_eval_reward"] = reward if math.isfinite(reward) else -math.inf
             extra["best_iteration"] = strategy.iteration(state)
             best_x[0] = space.to_natural(strategy.estimate(state))
             tunable.export(run_dir / best_name, best_x[0],
@@ -224,7 +230,7 @@ def run_tuner(
             rate, rew = evaluate(strategy.estimate(state))
             extra["episodes"] += len(eval_throws)
             extra["initial_eval"] = rate
-            maybe_best(rate)
+            maybe_best(rate, rew)
             append({**log_base, "iteration": 0, "episodes": extra["episodes"],
                     "wall_s": time.perf_counter() - t_start, "mean_reward": None,
                     "eval_catch_rate": rate, "eval_n": len(eval_throws), "eval_reward": rew})
@@ -247,7 +253,7 @@ def run_tuner(
             if sc.eval_every and strategy.iteration(state) % sc.eval_every == 0:
                 rate, rew = evaluate(strategy.estimate(state))
                 extra["episodes"] += len(eval_throws)
-                maybe_best(rate)
+                maybe_best(rate, rew)
                 row.update(eval_catch_rate=rate, eval_n=len(eval_throws), eval_reward=rew)
             row.update(episodes=extra["episodes"], wall_s=time.perf_counter() - t_start)
             append(row)
