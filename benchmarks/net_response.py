@@ -1,17 +1,18 @@
 """Drop and throw tests of the lacrosse pocket (``backend.net.model=mesh``, :mod:`sim.net`).
 
-    python benchmarks/net_response.py [--out FILE] [--rate HZ] [--model mesh|rigid]
+    python benchmarks/net_response.py [--out FILE] [--rate HZ] [--model mesh|rigid] [--actuator servo|pd]
 
-A fixed head (the arm holds an IK pose; PD motors, PyBullet at ``--rate``) meets a ball launched
+A fixed head (the arm holds an IK pose: the servo actuator by default, near-rigid against the
+ball, so only the pocket answers; PyBullet at ``--rate``) meets a ball launched
 4 cm in front of the pocket at 1-8 m/s, at the centre, halfway out and near the rim (along the
 head's short axis toward a sidewall and its long axis toward the scoop), and at 30 / 60 degrees
 from the pocket's normal. Two head orientations: ``up`` (pocket opening facing up, the throw
 along gravity: a drop) and ``facing`` (the home pose: the pocket faces the thrower, gravity
 across it, as a motionless ``hold`` head meets a throw). Per case:
 
-* ``e_normal``: rebound / impact speed along the head's y axis (the pocket normal), ``e_speed``:
-  the same for the speed, both relative to the head, from the ball's velocity at the physics
-  step before the first touch and after that contact ended;
+* ``e_normal``: rebound / impact velocity along the head's y axis (the pocket normal),
+  ``e_speed``: the same for the speed, both where the ball's centre crosses the plane 2 mm
+  before its first touch, inward and back out (interpolated between physics steps);
 * ``max_deflection_m``: deepest penetration of the mesh's rest surface; ``contact_s``;
 * ``first_touch``: ``net`` or ``frame``; ``in_volume_s``: how long the ball's first stay in the
   pocket's sensor volume (or in the mesh below it) lasted (a rebound's residence time: the
@@ -192,12 +193,14 @@ def cases(geom, radius: float) -> list[tuple[str, tuple[float, float], float]]:
     ]
 
 
-def convergence(model: str, speeds=(1.0, 3.0, 5.5, 8.0), rates=(600.0, 1200.0, 2400.0)) -> list[dict]:
+def convergence(model: str, actuator: str, speeds=(1.0, 3.0, 5.5, 8.0),
+                rates=(600.0, 1200.0, 2400.0)) -> list[dict]:
+    """The centre drop into the upward head at each physics rate."""
     robot = load_robot()
     q = head_pose(robot, "up")
     rows = []
     for rate in rates:
-        b = make_backend(rate, NetConfig(model=model), robot)
+        b = make_backend(rate, NetConfig(model=model), robot, actuator)
         for v in speeds:
             r = impact(b, q, v, duration_s=0.4)
             rows.append({"rate_hz": rate, "speed_mps": v, "e_normal": r.e_normal,
@@ -211,11 +214,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--rate", type=float, default=600.0)
     ap.add_argument("--model", default="mesh", choices=("mesh", "rigid"))
+    ap.add_argument("--actuator", default="servo", choices=("servo", "pd"))
     args = ap.parse_args()
     t0 = time.perf_counter()
     robot = load_robot()
     net = NetConfig(model=args.model)
-    backend = make_backend(args.rate, net, robot)
+    backend = make_backend(args.rate, net, robot, args.actuator)
     rows = []
     for facing in ("up", "facing"):
         q = head_pose(robot, facing)
@@ -225,12 +229,13 @@ def main() -> None:
                 rows.append({"facing": facing, "case": label, "offset_m": list(offset), "angle_deg": angle,
                              **dataclasses.asdict(r)})
     backend.close()
-    conv = convergence(args.model)
+    conv = convergence(args.model, args.actuator)
     out = {
         "benchmark": "net_response",
-        "command": "python benchmarks/net_response.py" + ("" if args.model == "mesh" else f" --model {args.model}"),
+        "command": " ".join(["python benchmarks/net_response.py", *sys.argv[1:]]),
         "net": dataclasses.asdict(net),
         "physics_rate_hz": args.rate,
+        "actuator": args.actuator,
         "geometry": dataclasses.asdict(backend.pocket.geom),
         "ball": dataclasses.asdict(backend.ball_params),
         "cases": rows,

@@ -36,14 +36,15 @@ Mesh model (head frame: origin at the mouth centre, y into the pocket, x toward 
 Integration, converged in the time step
     The ball's motion relative to the head, with gravity, the aerodynamic force of the physics
     step and the mesh force, is integrated inside each physics step with explicit-midpoint
-    sub-steps of ~1 / ``substep_hz`` (head translating at its point velocity, rotation frozen,
-    over one physics step). The mesh impulse / dt (and the angular impulse / dt as a torque) is
+    sub-steps of ~1 / ``substep_hz`` or shorter (:func:`contact_substeps`: stable for stiffer or
+    more damped materials too), the head translating at its point velocity with its rotation
+    frozen over one physics step. The mesh impulse / dt (and the angular impulse / dt as a torque) is
     applied to the ball with ``applyExternalForce`` so PyBullet's velocity after the step equals
     the sub-stepped one exactly; PyBullet's semi-implicit Euler position update would then lag
     (an O(dt) energy error that made a 600 Hz drop rebound 15 % low in a prototype), so after
     the step the ball is moved by the difference between the sub-stepped position and PyBullet's
-    prediction of its own update (a correction of a fraction of a millimetre, applied on top of
-    whatever rigid contact did in the same step). The reaction force acts on the head link at
+    prediction of its own update (a correction under ~1 mm, applied on top of whatever rigid
+    contact did in the same step). The reaction force acts on the head link at
     the contact point (the rolling-resistance torque's reaction, < 5 mN m, is left out).
 
 Cost
@@ -283,15 +284,29 @@ def integrate_contact(
     return ContactStep((x, y, z), (ux, uy, uz), (wx, wy, wz), (jx, jy, jz), (lx, ly, lz), touched, dmax)
 
 
+def contact_substeps(cfg: NetConfig, mass: float, radius: float, dt: float) -> int:
+    """Sub-steps per physics step ``dt``: at least ``substep_hz``, and small enough for the
+    explicit midpoint rule to stay stable and accurate with stiffer or more damped materials
+    than the defaults (which these bounds leave at ``substep_hz``): a quarter radian of the
+    stiffest normal oscillation reachable by a ball (k up to 3 k_centre, 50 mm deep), and half the
+    time constants of the normal damping and of the slip and spin regularisation."""
+    inertia = SOLID_SPHERE_INERTIA * mass * radius * radius
+    m_slip = 1.0 / (1.0 / mass + radius * radius / inertia)  # effective mass of contact-point slip
+    k = 3.0 * cfg.stiffness_n_per_m * (1.0 + 3.0 * cfg.stiffening_per_m2 * 0.05**2)
+    bounds = [1.0 / cfg.substep_hz, 0.25 * math.sqrt(mass / k)]
+    for c, m in ((cfg.damping_n_s_per_m + 0.05 * cfg.hunt_crossley_n_s_per_m2, mass),
+                 (cfg.slip_damping_n_s_per_m, m_slip), (cfg.spin_damping_n_m_s, inertia)):
+        if c > 0.0:
+            bounds.append(0.5 * m / c)
+    return max(1, math.ceil(dt / min(bounds) - 1e-9))
+
+
 def front_side(position: tuple[float, float, float], geom: PocketGeometry) -> int:
     """+1 when the ball centre is in front of the rest surface (the pocket side), else -1; the
     surface is extended beyond the opening at its edge value."""
     x, y, z = position
-    law = _law(geom, None)
-    xc = min(max(x, geom.x_min), geom.x_max)
-    zc = min(max(z, geom.z_min), geom.z_max)
-    xi = (xc - law.xc) / law.ax
-    ze = (zc - law.zc) / law.az
+    xi = (2.0 * min(max(x, geom.x_min), geom.x_max) - geom.x_min - geom.x_max) / (geom.x_max - geom.x_min)
+    ze = (2.0 * min(max(z, geom.z_min), geom.z_max) - geom.z_min - geom.z_max) / (geom.z_max - geom.z_min)
     y_rest = geom.tie_depth_m + (geom.depth_m - geom.tie_depth_m) * (1 - xi * xi) * (1 - ze * ze)
     return 1 if y < y_rest else -1
 
@@ -324,20 +339,19 @@ class _Law:
 _LAW_CACHE: dict[tuple, _Law] = {}
 
 
-def _law(geom: PocketGeometry, cfg: NetConfig | None) -> _Law:
+def _law(geom: PocketGeometry, cfg: NetConfig) -> _Law:
     key = (geom, cfg)
     law = _LAW_CACHE.get(key)
     if law is None:
-        cfg_ = cfg or NetConfig()
         law = _Law(
             xc=0.5 * (geom.x_min + geom.x_max), zc=0.5 * (geom.z_min + geom.z_max),
             ax=0.5 * (geom.x_max - geom.x_min), az=0.5 * (geom.z_max - geom.z_min),
             x_min=geom.x_min, x_max=geom.x_max, z_min=geom.z_min, z_max=geom.z_max,
             tie=geom.tie_depth_m, sag=geom.depth_m - geom.tie_depth_m,
-            k0=cfg_.stiffness_n_per_m, k_max=cfg_.edge_stiffness_max_ratio * cfg_.stiffness_n_per_m,
-            stiffening=cfg_.stiffening_per_m2, c=cfg_.damping_n_s_per_m, lam=cfg_.hunt_crossley_n_s_per_m2,
-            mu=cfg_.friction, c_slip=cfg_.slip_damping_n_s_per_m,
-            mu_roll=cfg_.rolling_resistance, c_roll=cfg_.spin_damping_n_m_s,
+            k0=cfg.stiffness_n_per_m, k_max=cfg.edge_stiffness_max_ratio * cfg.stiffness_n_per_m,
+            stiffening=cfg.stiffening_per_m2, c=cfg.damping_n_s_per_m, lam=cfg.hunt_crossley_n_s_per_m2,
+            mu=cfg.friction, c_slip=cfg.slip_damping_n_s_per_m,
+            mu_roll=cfg.rolling_resistance, c_roll=cfg.spin_damping_n_m_s,
         )
         if len(_LAW_CACHE) > 64:
             _LAW_CACHE.clear()
@@ -448,7 +462,7 @@ class PocketPhysics:
         self.mass = mass
         self.radius = radius
         self.dt = dt
-        self.n_sub = max(1, math.ceil(cfg.substep_hz * dt - 1e-9))
+        self.n_sub = contact_substeps(cfg, mass, radius, dt)
         self.refresh_steps = max(1, refresh_steps)
         self.mesh = cfg.model == "mesh"
 
@@ -551,14 +565,17 @@ class PocketPhysics:
             p.resetBasePositionAndOrientation(self.ball, (pos[0] + d[0], pos[1] + d[1], pos[2] + d[2]),
                                               orn, physicsClientId=c)
             p.resetBaseVelocity(self.ball, lin, ang, physicsClientId=c)
+        head = None
         for cp in p.getContactPoints(bodyA=self.ball, bodyB=self.robot, physicsClientId=c):
             if cp[4] != self.contact_link or cp[9] <= 0.0:
                 continue
             if self.mesh:
                 self._touched_frame = True
                 continue
-            s = p.getLinkState(self.robot, self.frame_link, computeForwardKinematics=1, physicsClientId=c)
-            hp, m = s[0], _mat(s[1])
+            if head is None:  # rigid bucket: below the tie line is the pocket, above it the frame
+                s = p.getLinkState(self.robot, self.frame_link, computeForwardKinematics=1, physicsClientId=c)
+                head = (s[0], _mat(s[1]))
+            hp, m = head
             pt = cp[6]
             depth = _to_local(m, (pt[0] - hp[0], pt[1] - hp[1], pt[2] - hp[2]))[1]
             if depth > self.geom.tie_depth_m:

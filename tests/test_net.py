@@ -14,6 +14,7 @@ from harness.robot import load_robot
 from sim.net import (
     FRAME_BOXES,
     NetConfig,
+    contact_substeps,
     integrate_contact,
     linear_restitution,
     load_pocket_geometry,
@@ -91,6 +92,18 @@ def test_restitution_falls_with_speed_and_rises_toward_the_rim(geom):
     assert all(a > b + 0.03 for a, b in zip(e, e[1:])), e
     assert e[2] + 0.03 < normal_rebound(k_sidewall, 5.5) < normal_rebound(k_scoop, 5.5)
     assert 0.1 < e[-1] and e[0] < 0.8  # a dead pocket, not a trampoline
+
+
+def test_substeps_follow_substep_hz_and_stiffer_materials(geom):
+    """Defaults: substep_hz alone sets the sub-steps (4800 Hz); a 50x stiffer or 30x more damped
+    mesh gets more of them, and its rebound then matches a 20x finer integration."""
+    dt = 1 / 600
+    assert [contact_substeps(NetConfig(), BALL_MASS, BALL_RADIUS, 1 / r) for r in (600, 1200, 2400)] == [8, 4, 2]
+    for cfg in (NetConfig(model="mesh", stiffness_n_per_m=1e5),
+                NetConfig(model="mesh", hunt_crossley_n_s_per_m2=3e4)):
+        n = contact_substeps(cfg, BALL_MASS, BALL_RADIUS, dt)
+        assert n > 8
+        assert centre_rebound(geom, cfg, 5.5, dt, n) == pytest.approx(centre_rebound(geom, cfg, 5.5, dt, 20 * n), abs=1e-3)
 
 
 def test_drop_converges_in_the_time_step(robot):
