@@ -139,9 +139,10 @@ def impact(backend: PyBulletBackend, q: np.ndarray, speed: float, offset=(0.0, 0
     v_local = vel @ R
     inside = np.asarray(robot.in_pocket(pos, hp, R), dtype=bool)
     # the taxonomy of harness.metrics over the 75 Hz ticks of this motionless-head trial
-    ticks = slice(0, n + 1, backend.substeps)
-    tick_net = np.array([net[max(0, k - backend.substeps + 1):k + 1].any() for k in range(0, n + 1, backend.substeps)])
-    tick_frame = np.array([frame[max(0, k - backend.substeps + 1):k + 1].any() for k in range(0, n + 1, backend.substeps)])
+    sub = backend.substeps
+    ticks = slice(0, n + 1, sub)
+    tick_net = np.array([net[max(0, k - sub + 1):k + 1].any() for k in range(0, n + 1, sub)])
+    tick_frame = np.array([frame[max(0, k - sub + 1):k + 1].any() for k in range(0, n + 1, sub)])
     m = len(t[ticks])
     trace = EpisodeTrace(
         t=t[ticks], q_cmd=np.tile(q, (m, 1)), qd_cmd=np.zeros((m, 7)), q=np.tile(q, (m, 1)),

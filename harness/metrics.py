@@ -6,16 +6,17 @@ Backends never judge success; everything here is computed from what a backend re
   (0.25 s, the paper's proximity-sensor criterion). ``source="truth"`` uses the simulator's
   ground truth, ``source="proximity"`` the sensor reading (what hardware has).
 * why a reachable trial failed (:func:`failure_outcome`), from the per-tick contact flags
-  (``touched_frame``: the rigid frame; ``touched_net``: the pocket) and the in-pocket flags:
-  ``missed`` never touched the head; ``rim_hit`` touched the frame first; ``bounce_out`` entered
-  the pocket first (touched the pocket or was in the sensor volume; a tick touching both counts
-  as the pocket) and left without ever being held; ``dropped`` was held, then lost while
-  cradling. Held: in the pocket and slower than ``SETTLED_MPS`` relative to the head for
-  ``SETTLED_TICKS`` consecutive ticks (a rebound turns around in the mesh within ~30 ms, so
-  two ticks 13 ms apart never both see it slow); where the ball's velocity is unknown
-  (hardware), in the pocket continuously for ``HELD_S``. A trace without contact flags
-  (hardware, old traces) has no ``rim_hit``. ``fault`` (the backend reported one) outranks all
-  of these; the loop adds ``solver_fail``.
+  (``touched_frame``: the rigid frame or the back of the pocket; ``touched_net``: the inside of
+  the pocket) and the in-pocket flags: ``missed`` never touched the head; ``rim_hit`` first
+  touched the head but not the pocket's inside (the frame, or the pocket from behind);
+  ``bounce_out`` entered the pocket first (touched its inside or was in the sensor volume; a
+  tick touching both counts as the pocket) and left without ever being held; ``dropped`` was
+  held, then lost while cradling. Held: in the pocket and slower than ``SETTLED_MPS``
+  relative to the head for ``SETTLED_TICKS`` consecutive ticks (a rebound turns around in the
+  mesh within ~30 ms, so two ticks 13 ms apart never both see it slow); where the ball's
+  velocity is unknown (hardware), in the pocket continuously for ``HELD_S``. A trace without
+  contact flags (hardware, old traces) has no ``rim_hit``. ``fault`` (the backend reported
+  one) outranks all of these; the loop adds ``solver_fail``.
 * catch_side: the side of the arm's base on which the head is at the catch, i.e. the sign of the
   head's lateral offset from the rail carriage, ``head_y - q_rail`` (+ = robot's left); "" when
   that offset is under 1 cm (no side).

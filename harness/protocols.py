@@ -112,8 +112,10 @@ class GroundTruth:
     qd: np.ndarray  # (7,)
     ball_in_pocket: bool  # ball centre inside the pocket's sensor volume
     ball_on_floor: bool
-    touched_frame: bool = False  # the ball touched the head's rigid frame since the last tick
-    touched_net: bool = False  # the ball touched the pocket (mesh) since the last tick
+    # since the last tick the ball touched: the head but not the pocket's inside (the rigid
+    # frame, the back of the pocket) / the inside of the pocket
+    touched_frame: bool = False
+    touched_net: bool = False
 
 
 @dataclass(frozen=True)

@@ -53,10 +53,12 @@ Cost
     ``getContactPoints`` per physics step, plus the sub-steps (plain floats) while in contact.
 
 Contacts (for the failure taxonomy, :mod:`harness.metrics`)
-    Per physics step the module records whether the ball touched the frame (PyBullet contact
-    points on the frame link; in the rigid model, head-link contacts shallower than the tie
-    line) or the pocket (mesh force > 0; rigid: head-link contacts deeper than the tie line),
-    accumulated until the backend takes them for the tick's ground truth.
+    Per physics step the module records whether the ball touched the inside of the pocket
+    (``net``: mesh force > 0 from the front; rigid model: a head-link contact deeper than the
+    tie line with the ball's centre inside the bucket) or the rest of the head (``frame``:
+    PyBullet contact points on the frame link, the mesh pushed from behind; rigid: every other
+    head-link contact, e.g. the rim or the bucket's outside), accumulated until the backend
+    takes them for the tick's ground truth.
 """
 
 from __future__ import annotations
@@ -426,8 +428,8 @@ def _wrench(x, y, z, ux, uy, uz, wx, wy, wz, side, radius, L: _Law):
 class PocketContacts:
     """What the ball touched since the last call of :meth:`PocketPhysics.take_contacts`."""
 
-    frame: bool  # the rigid frame (scoop, sidewalls, throat, shaft stub)
-    net: bool  # the pocket (mesh, or the rigid bucket below the tie line)
+    frame: bool  # the head but not the pocket's inside: frame, shaft stub, back of the pocket
+    net: bool  # the inside of the pocket (mesh, or the rigid bucket below the tie line)
 
 
 def _mat(quat) -> tuple:
@@ -530,7 +532,10 @@ class PocketPhysics:
         self._in_contact = step.touched
         if not step.touched:
             return
-        self._touched_net = True
+        if self._side > 0:
+            self._touched_net = True
+        else:
+            self._touched_frame = True  # the back of the pocket: the head's outside
         self.contact_steps += 1
         self.max_deflection_m = max(self.max_deflection_m, step.max_deflection_m)
         dt = self.dt
@@ -572,13 +577,17 @@ class PocketPhysics:
             if self.mesh:
                 self._touched_frame = True
                 continue
-            if head is None:  # rigid bucket: below the tie line is the pocket, above it the frame
+            if head is None:  # rigid bucket: see the module docstring
                 s = p.getLinkState(self.robot, self.frame_link, computeForwardKinematics=1, physicsClientId=c)
-                head = (s[0], _mat(s[1]))
-            hp, m = head
+                hp, m = s[0], _mat(s[1])
+                ball = p.getBasePositionAndOrientation(self.ball, physicsClientId=c)[0]
+                head = (hp, m, _to_local(m, (ball[0] - hp[0], ball[1] - hp[1], ball[2] - hp[2])))
+            hp, m, (bx, by, bz) = head
             pt = cp[6]
             depth = _to_local(m, (pt[0] - hp[0], pt[1] - hp[1], pt[2] - hp[2]))[1]
-            if depth > self.geom.tie_depth_m:
+            g = self.geom
+            inside = g.x_min < bx < g.x_max and g.z_min < bz < g.z_max and by < g.depth_m
+            if depth > g.tie_depth_m and inside:
                 self._touched_net = True
             else:
                 self._touched_frame = True

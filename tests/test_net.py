@@ -172,6 +172,28 @@ def test_rim_hit_bounces_off_the_frame(robot):
     assert -(R[:, 1] @ v) > 0.6 * v_in  # rebounds out of the mouth with most of its speed
 
 
+@pytest.mark.parametrize("model", ["mesh", "rigid"])
+def test_a_ball_hitting_the_back_of_the_pocket_touches_the_head_not_the_pocket(robot, model):
+    b = make_backend(600.0, NetConfig(model=model), robot)
+    q = head_pose(robot, "facing")
+    b.reset(PARKED, q0=q)
+    hp, R = robot.fk(q)
+    start = hp + R @ np.array([0.0, 0.072 + BALL_RADIUS + 0.04, 0.0])  # behind the pocket
+    p.resetBasePositionAndOrientation(b._ball_id, start.tolist(), [0, 0, 0, 1], physicsClientId=b.client)
+    p.resetBaseVelocity(b._ball_id, (-R[:, 1] * 3.0).tolist(), [0, 0, 0], physicsClientId=b.client)
+    b.pocket.take_contacts()
+    frame = net = False
+    for _ in range(int(0.05 * 600)):
+        b._physics_step()
+        touched = b.pocket.take_contacts()
+        frame |= touched.frame
+        net |= touched.net
+    v = np.array(p.getBaseVelocity(b._ball_id, physicsClientId=b.client)[0])
+    b.close()
+    assert frame and not net
+    assert R[:, 1] @ v > 0.0  # pushed back out behind the head
+
+
 def test_rim_hit_is_classified_by_the_taxonomy(robot):
     """The same kind of hit through the benchmark's trial of a motionless head: harness.metrics
     calls it rim_hit (first touch on the frame)."""
