@@ -6,7 +6,8 @@ through the tree's own CLI (``python -m harness -m ...``) in its own process:
 
 * in a temporary ``git worktree`` of the baseline commit (default 17123af, before the
   architecture refactor), and
-* in the current working tree (uncommitted changes included).
+* in the current working tree (uncommitted changes included), or in ``--against PATH``, any
+  other checkout (e.g. a worktree with one suspect commit reverted, to attribute a difference).
 
 Each tree's own ``harness.records.read_trials`` reads its records back (the record layout may
 differ between the trees), then every trial is compared field by field, keyed by (controller,
@@ -21,6 +22,8 @@ compared value is identical, 1 otherwise::
 
     python benchmarks/equivalence.py                 # the default subset
     python benchmarks/equivalence.py --trials 3 --controllers hold,sqp
+    git worktree add --detach /tmp/suspect HEAD && (cd /tmp/suspect && git show REV -- FILE | git apply -R)
+    python benchmarks/equivalence.py --against /tmp/suspect --out benchmarks/results/equivalence_without_REV.json
 """
 
 from __future__ import annotations
@@ -175,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--against", type=Path, default=ROOT, help="the tree compared with the baseline (default: this one)")
     ap.add_argument("--keep", action="store_true", help="keep the temporary runs and logs")
     args = ap.parse_args(argv)
     if args.trials < 1:
@@ -186,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
                    check=True, capture_output=True)
     try:
         base_rows, base_run = run_tree(base_tree, work, "baseline", args)
-        cur_rows, cur_run = run_tree(ROOT, work, "current", args)
+        cur_rows, cur_run = run_tree(args.against.resolve(), work, "current", args)
     finally:
         subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT, capture_output=True)
         if not args.keep:
@@ -197,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     report = {
         "identical": identical,
         "baseline_commit": args.baseline,
-        "current_commit": _head(ROOT),
+        "current_commit": _head(args.against.resolve()),
         "subset": {"controllers": args.controllers.split(","), "throwers": args.throwers.split(","),
                    "backend": args.backend, "trials": args.trials, "seed": args.seed,
                    "loop.latency_mode": "modelled"},

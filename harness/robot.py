@@ -18,17 +18,11 @@ Frames and conventions (see :mod:`harness.protocols`):
 * Jacobians are geometric, in the world frame, for the head frame's origin: rows
   ``[v (3); w (3)]``, ``v = J[:3] @ qd`` (m/s), ``w = J[3:] @ qd`` (rad/s).
 
-Design note (one chain, written once): the kinematic chain is written once, in :func:`_chain`,
-over *scalars* (each rotation is three columns of three scalars) with the math module passed in:
-
-* ``casadi`` + SX scalars: the symbolic FK behind :meth:`RobotModel.casadi_fk` (SX simplifies
-  the URDF's zeros and ones away; the Function can be called on SX or MX);
-* ``numpy`` + (B,) arrays: the batched :meth:`RobotModel.fk_pose_batch`;
-* a tracer (:class:`_Tracer`) + symbolic placeholders: at load time :func:`_chain` (and the
-  geometric Jacobian, :func:`_geometric_jacobian`) is traced once into straight-line Python
-  over floats with the URDF constants folded in. That generated function is the single-config
-  :meth:`RobotModel.fk` / :meth:`RobotModel.jacobian` (a few µs, where per-call numpy overhead
-  on 3x3 matrices would cost tens of µs). ``fn.source`` shows the generated code.
+Design note (one chain, written once): the chain is written once over scalars in
+:mod:`harness.kinematics` (URDF parsing: :mod:`harness.urdf`) and evaluated with casadi (the
+symbolic FK), numpy (batched FK), JAX (:meth:`RobotModel.head_pose_scalars`) or traced once
+into straight-line float code (the single-configuration :meth:`RobotModel.fk` /
+:meth:`RobotModel.jacobian`).
 
 PyBullet notes (tested in tests/test_robot.py): loaded with ``useFixedBase=True`` the joint and
 link indices follow the chain: 0 rail/carriage, 1 a1/link1, ..., 6 a6/link6, 7 head (fixed
@@ -44,13 +38,15 @@ from __future__ import annotations
 
 import functools
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
+
+from harness.kinematics import chain_pose, compile_chain, rows_of, trace_chain
+from harness.urdf import JointSpec, parse_urdf_chain
 
 ASSETS_DIR = Path(__file__).resolve().parent / "assets"
 DEFAULT_URDF = ASSETS_DIR / "robot.urdf"
@@ -74,330 +70,6 @@ class Workspace:
     reach_max_m: float
     x_min_m: float
     z_min_m: float
-
-
-# --------------------------------------------------------------------------------------------
-# URDF parsing
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class JointSpec:
-    """One URDF joint on the pedestal -> head chain (lengths m, angles rad)."""
-
-    name: str
-    kind: str  # "revolute" | "prismatic" | "fixed" ("continuous" is read as revolute)
-    parent: str
-    child: str
-    xyz: tuple[float, float, float]  # origin translation in the parent link frame
-    rot: tuple[tuple[float, ...], ...]  # origin rotation (3x3, rows), from rpy = Rz Ry Rx
-    axis: tuple[float, float, float]  # unit axis in the joint (= child link) frame
-    lower: float = -math.inf
-    upper: float = math.inf
-    velocity: float = math.inf
-    effort: float = math.inf
-
-
-def _floats(text: str | None, default: str) -> tuple[float, ...]:
-    return tuple(float(v) for v in (text if text is not None else default).split())
-
-
-def rpy_to_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
-    """URDF fixed-axis roll-pitch-yaw (rad) -> rotation matrix (3, 3), R = Rz(y) Ry(p) Rx(r)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = (math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y),
-                              math.sin(y))
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
-def parse_urdf_chain(urdf_path: Path, tip_link: str) -> list[JointSpec]:
-    """Joints from the URDF's root link to ``tip_link``, in order (root first)."""
-    root = ET.parse(urdf_path).getroot()
-    by_child: dict[str, JointSpec] = {}
-    for j in root.findall("joint"):
-        kind = j.get("type", "fixed")
-        kind = "revolute" if kind == "continuous" else kind
-        if kind not in ("revolute", "prismatic", "fixed"):
-            raise ValueError(f"{urdf_path}: joint {j.get('name')!r}: unsupported type {kind!r}")
-        origin = j.find("origin")
-        xyz = _floats(origin.get("xyz") if origin is not None else None, "0 0 0")
-        rpy = _floats(origin.get("rpy") if origin is not None else None, "0 0 0")
-        axis_el = j.find("axis")
-        axis = np.array(_floats(axis_el.get("xyz") if axis_el is not None else None, "1 0 0"))
-        if kind != "fixed":
-            n = float(np.linalg.norm(axis))
-            if n < 1e-12:
-                raise ValueError(f"{urdf_path}: joint {j.get('name')!r} has a zero axis")
-            axis = axis / n
-        lim = j.find("limit")
-        kw: dict[str, float] = {}
-        if lim is not None and kind != "fixed":
-            if j.get("type") != "continuous":
-                kw["lower"] = float(lim.get("lower", "-inf"))
-                kw["upper"] = float(lim.get("upper", "inf"))
-            kw["velocity"] = float(lim.get("velocity", "inf"))
-            kw["effort"] = float(lim.get("effort", "inf"))
-        spec = JointSpec(
-            name=j.get("name"), kind=kind, parent=j.find("parent").get("link"),
-            child=j.find("child").get("link"), xyz=tuple(xyz),
-            rot=tuple(tuple(r) for r in rpy_to_matrix(rpy).tolist()), axis=tuple(axis.tolist()),
-            **kw,
-        )
-        by_child[spec.child] = spec
-    chain: list[JointSpec] = []
-    link = tip_link
-    while link in by_child:
-        chain.append(by_child[link])
-        link = by_child[link].parent
-    if not chain:
-        raise ValueError(f"{urdf_path}: link {tip_link!r} is not the child of any joint")
-    return chain[::-1]
-
-
-# --------------------------------------------------------------------------------------------
-# The chain, written once over scalars (math / numpy / casadi)
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class _Step:
-    """A precompiled joint: constant origin transform, then the joint motion."""
-
-    name: str
-    child: str
-    q_index: int | None  # index into q, None for fixed joints
-    kind: str
-    trans: tuple[tuple[int, float], ...]  # nonzero components of the origin translation
-    rot: tuple[tuple[float, ...], ...] | None  # origin rotation, None when identity
-    axis_index: int | None  # 0/1/2 when the axis is +-x/y/z, else None (general axis)
-    axis_sign: float
-    axis: tuple[float, float, float]
-
-
-def _compile(chain: list[JointSpec]) -> tuple[_Step, ...]:
-    steps = []
-    qi = 0
-    for j in chain:
-        rot = np.array(j.rot)
-        rot_c = None if np.allclose(rot, np.eye(3), atol=1e-15, rtol=0) else j.rot
-        axis = np.array(j.axis)
-        nz = np.flatnonzero(np.abs(axis) > 1e-12)
-        aligned = j.kind != "fixed" and len(nz) == 1 and abs(abs(axis[nz[0]]) - 1.0) < 1e-12
-        steps.append(_Step(
-            name=j.name, child=j.child, q_index=None if j.kind == "fixed" else qi, kind=j.kind,
-            trans=tuple((k, float(v)) for k, v in enumerate(j.xyz) if v != 0.0), rot=rot_c,
-            axis_index=int(nz[0]) if aligned else None,
-            axis_sign=float(np.sign(axis[nz[0]])) if aligned else 1.0, axis=j.axis,
-        ))
-        if j.kind != "fixed":
-            qi += 1
-    return tuple(steps)
-
-
-def _rot_const(cols: list, C: tuple[tuple[float, ...], ...]) -> list:
-    """cols(R) -> cols(R @ C) for a constant C (3x3 rows), skipping zero/unit entries."""
-    out = []
-    for j in range(3):
-        col = None
-        for k in range(3):
-            c = C[k][j]
-            if c == 0.0:
-                continue
-            term = cols[k] if c == 1.0 else [c * x for x in cols[k]]
-            col = term if col is None else [a + b for a, b in zip(col, term)]
-        out.append(col if col is not None else [0.0, 0.0, 0.0])
-    return out
-
-
-def _chain(q: Any, steps: tuple[_Step, ...], m: Any, want_frames: bool = False):
-    """Forward kinematics over scalars.
-
-    q: indexable of scalars (floats, (B,) numpy arrays or casadi SX/MX scalars); m: the math
-    module for cos/sin (``math``, ``numpy`` or ``casadi``). Returns ``(p, cols, frames)`` with
-    ``p`` the tip position (3 scalars), ``cols`` the tip rotation as three columns of three
-    scalars (``cols[j][i] = R[i][j]``), and ``frames`` (when ``want_frames``) a list of
-    ``(step, p, cols, axis_world)`` per joint, taken after the joint's motion (its child link
-    frame); ``axis_world`` is the joint axis in world coordinates (None for fixed joints).
-    """
-    p = [0.0, 0.0, 0.0]
-    cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
-    frames = []
-    for st in steps:
-        for k, v in st.trans:  # p += R @ xyz
-            ck = cols[k]
-            p = [p[0] + ck[0] * v, p[1] + ck[1] * v, p[2] + ck[2] * v]
-        if st.rot is not None:
-            cols = _rot_const(cols, st.rot)
-        axis_w = None
-        if st.kind == "revolute":
-            th = q[st.q_index]
-            c, s = m.cos(th), m.sin(th)
-            if st.axis_sign < 0:
-                s = -s
-            a = st.axis_index
-            if a is not None:  # R @ Rot(e_a, th): only the two other columns change
-                i, j = (a + 1) % 3, (a + 2) % 3
-                ci, cj = cols[i], cols[j]
-                ni = [c * ci[0] + s * cj[0], c * ci[1] + s * cj[1], c * ci[2] + s * cj[2]]
-                nj = [c * cj[0] - s * ci[0], c * cj[1] - s * ci[1], c * cj[2] - s * ci[2]]
-                cols = list(cols)
-                cols[i], cols[j] = ni, nj
-                axis_w = [st.axis_sign * x for x in cols[a]]
-            else:  # general axis: Rot = c I + s [u]x + (1 - c) u u^T
-                u = st.axis
-                K = ((0.0, -u[2], u[1]), (u[2], 0.0, -u[0]), (-u[1], u[0], 0.0))
-                rk = _rot_const(cols, K)
-                ru = _rot_const(cols, tuple(tuple(u[r] * u[cc] for cc in range(3))
-                                            for r in range(3)))
-                cols = [[c * cols[jj][ii] + s * rk[jj][ii] + (1 - c) * ru[jj][ii]
-                         for ii in range(3)] for jj in range(3)]
-                axis_w = [sum(cols[k][ii] * u[k] for k in range(3) if u[k] != 0.0)
-                          for ii in range(3)]
-        elif st.kind == "prismatic":
-            d = q[st.q_index]
-            u = st.axis
-            axis_w = [sum(cols[k][ii] * u[k] for k in range(3) if u[k] != 0.0)
-                      for ii in range(3)]
-            p = [p[0] + axis_w[0] * d, p[1] + axis_w[1] * d, p[2] + axis_w[2] * d]
-        if want_frames:
-            frames.append((st, p, cols, axis_w))
-    return p, cols, frames
-
-
-def _geometric_jacobian(p: list, frames: list) -> list[list]:
-    """Rows of the (6, n) world geometric Jacobian of point ``p`` from ``_chain`` frames (scalars):
-    revolute ``[z x (p - o); z]``, prismatic ``[z; 0]``."""
-    rows: list[list] = [[] for _ in range(6)]
-    for st, o, _, z in frames:
-        if st.kind == "revolute":
-            dx, dy, dz = p[0] - o[0], p[1] - o[1], p[2] - o[2]
-            col = (z[1] * dz - z[2] * dy, z[2] * dx - z[0] * dz, z[0] * dy - z[1] * dx,
-                   z[0], z[1], z[2])
-        elif st.kind == "prismatic":
-            col = (z[0], z[1], z[2], 0.0, 0.0, 0.0)
-        else:
-            continue
-        for r in range(6):
-            rows[r].append(col[r])
-    return rows
-
-
-class _Sym:
-    """A traced scalar: running :func:`_chain` on these writes straight-line Python source.
-
-    Constants stay Python floats and are folded (x*0 -> 0, x*1 -> x, x+0 -> x), so the
-    generated code only holds the arithmetic the URDF's numbers actually need.
-    """
-
-    __slots__ = ("name", "tr")
-
-    def __init__(self, name: str, tr: "_Tracer"):
-        self.name, self.tr = name, tr
-
-    def __mul__(self, o):
-        return self.tr.binop(self, "*", o)
-
-    def __rmul__(self, o):
-        return self.tr.binop(o, "*", self)
-
-    def __add__(self, o):
-        return self.tr.binop(self, "+", o)
-
-    def __radd__(self, o):
-        return self.tr.binop(o, "+", self)
-
-    def __sub__(self, o):
-        return self.tr.binop(self, "-", o)
-
-    def __rsub__(self, o):
-        return self.tr.binop(o, "-", self)
-
-    def __neg__(self):
-        return self.tr.emit(f"-{self.name}")
-
-
-class _Tracer:
-    """Records operations on :class:`_Sym` scalars; doubles as the ``m`` math module."""
-
-    def __init__(self):
-        self.lines: list[str] = []
-
-    def emit(self, src: str) -> _Sym:
-        name = f"t{len(self.lines)}"
-        self.lines.append(f"    {name} = {src}")
-        return _Sym(name, self)
-
-    @staticmethod
-    def src(x) -> str:
-        return x.name if isinstance(x, _Sym) else repr(float(x))
-
-    def binop(self, a, op: str, b):
-        fa, fb = not isinstance(a, _Sym), not isinstance(b, _Sym)
-        if fa and fb:
-            return {"*": a * b, "+": a + b, "-": a - b}[op]
-        if op == "*":
-            for c, x in ((a, b), (b, a)):
-                if not isinstance(c, _Sym):
-                    if c == 0.0:
-                        return 0.0
-                    if c == 1.0:
-                        return x
-                    if c == -1.0:
-                        return -x
-        elif op == "+":
-            if fa and a == 0.0:
-                return b
-            if fb and b == 0.0:
-                return a
-        elif op == "-":
-            if fb and b == 0.0:
-                return a
-            if fa and a == 0.0:
-                return -b
-        return self.emit(f"{self.src(a)} {op} {self.src(b)}")
-
-    def cos(self, x):
-        return self.emit(f"_cos({self.src(x)})")
-
-    def sin(self, x):
-        return self.emit(f"_sin({self.src(x)})")
-
-    def compile(self, name: str, n_in: int, outputs: list) -> Any:
-        """A Python function ``name(q_list) -> outputs`` (nested lists of floats)."""
-
-        def nest(x) -> str:
-            if isinstance(x, (list, tuple)):
-                return "[" + ", ".join(nest(v) for v in x) + "]"
-            return self.src(x)
-
-        args = ", ".join(f"q{i}" for i in range(n_in))
-        src = "\n".join([f"def {name}(q):", f"    {args}, = q", *self.lines,
-                         f"    return {nest(outputs)}"])
-        ns: dict[str, Any] = {"_cos": math.cos, "_sin": math.sin}
-        exec(compile(src, f"<harness.robot.{name}>", "exec"), ns)  # noqa: S102 (own source)
-        fn = ns[name]
-        fn.source = src
-        return fn
-
-
-def _trace(steps: tuple[_Step, ...], n: int, jacobian: bool):
-    """Straight-line float functions from :func:`_chain`: ``fk(q) -> [p, rows]`` or, with
-    ``jacobian``, ``fkj(q) -> [p, rows, J rows]``."""
-    tr = _Tracer()
-    q = [_Sym(f"q{i}", tr) for i in range(n)]
-    p, cols, frames = _chain(q, steps, tr, want_frames=jacobian)
-    out = [p, _rows(cols)]
-    if jacobian:
-        out.append(_geometric_jacobian(p, frames))
-    return tr.compile("fk_jac" if jacobian else "fk", n, out)
-
-
-def _rows(cols: list) -> list[list]:
-    return [[cols[0][i], cols[1][i], cols[2][i]] for i in range(3)]
 
 
 # --------------------------------------------------------------------------------------------
@@ -484,11 +156,11 @@ class RobotModel:
         self.proximity_volume: tuple[np.ndarray, np.ndarray] = (_frozen(sv["min"]), _frozen(sv["max"]))
         self._ws_cfg = dict(cfg["workspace"])
 
-        self._steps = _compile(list(self.chain))
+        self._steps = compile_chain(list(self.chain))
         self._casadi_cache: dict[str, Any] = {}
-        # Float fast paths: _chain traced once into straight-line Python (see _Tracer).
-        self._fk_float = _trace(self._steps, self.n_joints, jacobian=False)
-        self._fkj_float = _trace(self._steps, self.n_joints, jacobian=True)
+        # Float fast paths: chain_pose traced once into straight-line Python (see Tracer).
+        self._fk_float = trace_chain(self._steps, self.n_joints, jacobian=False)
+        self._fkj_float = trace_chain(self._steps, self.n_joints, jacobian=True)
 
     # ---------------------------------------------------------------- numeric kinematics
 
@@ -500,8 +172,8 @@ class RobotModel:
     def link_poses(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World pose (p (3,), R (3, 3)) of every link frame on the chain (URDF link frames,
         not COM frames), keyed by link name (``link_names``)."""
-        _, _, frames = _chain(np.asarray(q, dtype=float).tolist(), self._steps, math, True)
-        return {st.child: (np.array(p), np.array(_rows(cols))) for st, p, cols, _ in frames}
+        _, _, frames = chain_pose(np.asarray(q, dtype=float).tolist(), self._steps, math, True)
+        return {st.child: (np.array(p), np.array(rows_of(cols))) for st, p, cols, _ in frames}
 
     def fk_pose_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised FK: Q (B, 7) -> (P (B, 3), R (B, 3, 3)); same chain code as :meth:`fk`."""
@@ -509,7 +181,7 @@ class RobotModel:
         if Q.ndim != 2 or Q.shape[1] != self.n_joints:
             raise ValueError(f"Q must be (B, {self.n_joints}), got {Q.shape}")
         B = Q.shape[0]
-        p, cols, _ = _chain(list(Q.T), self._steps, np)
+        p, cols, _ = chain_pose(list(Q.T), self._steps, np)
         P = np.stack([np.broadcast_to(x, (B,)) for x in p], axis=-1)
         R = np.stack([np.stack([np.broadcast_to(x, (B,)) for x in col], axis=-1)
                       for col in cols], axis=-1)
@@ -536,7 +208,7 @@ class RobotModel:
         SX/MX, JAX tracers), ``math_module`` supplies ``cos``/``sin`` (``math``, ``numpy``,
         ``casadi``, ``jax.numpy``). For batched / differentiable kinematics outside this class
         (e.g. the BGS kinematic pre-training in JAX)."""
-        p, cols, _ = _chain(q, self._steps, math_module)
+        p, cols, _ = chain_pose(q, self._steps, math_module)
         return ScalarPose(position=p, columns=cols)
 
     # ---------------------------------------------------------------- CasADi
@@ -548,7 +220,7 @@ class RobotModel:
             import casadi as ca
 
             q = ca.SX.sym("q", self.n_joints)
-            p, cols, _ = _chain([q[i] for i in range(self.n_joints)], self._steps, ca)
+            p, cols, _ = chain_pose([q[i] for i in range(self.n_joints)], self._steps, ca)
             P = ca.vertcat(*p)
             R = ca.horzcat(*[ca.vertcat(*col) for col in cols])
             self._casadi_cache["fk"] = ca.Function("fk", [q], [P, R], ["q"], ["p", "R"])
@@ -561,7 +233,7 @@ class RobotModel:
             import casadi as ca
 
             q = ca.SX.sym("q", self.n_joints)
-            p, _, frames = _chain([q[i] for i in range(self.n_joints)], self._steps, ca, True)
+            p, _, frames = chain_pose([q[i] for i in range(self.n_joints)], self._steps, ca, True)
             P = ca.vertcat(*p)
             ang = [ca.vertcat(*z) if st.kind == "revolute" else ca.SX.zeros(3, 1)
                    for st, _, _, z in frames if st.kind != "fixed"]

@@ -10,7 +10,8 @@ import numpy as np
 import pybullet as pb
 import pytest
 
-from harness.robot import DEFAULT_URDF, RobotModel, Workspace, load_robot, rpy_to_matrix
+from harness.robot import DEFAULT_URDF, RobotModel, Workspace, load_robot
+from harness.urdf import rpy_to_matrix
 
 N_PYBULLET = 1000
 
