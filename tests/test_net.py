@@ -146,52 +146,45 @@ def test_ball_comes_to_rest_in_the_centre_of_an_upward_head(robot):
     assert robot.in_pocket(pos, hp, R)
 
 
-def test_rim_hit_bounces_off_the_frame(robot):
-    """A ball onto the top of a sidewall (the rigid frame) of a head facing the thrower (held by
-    the servo: near-rigid) keeps most of its normal speed (frame restitution 0.7) and touches
-    no mesh."""
-    b = make_backend(600.0, NetConfig(model="mesh"), robot)
-    q = head_pose(robot, "facing")
-    b.reset(PARKED, q0=q)
-    hp, R = robot.fk(q)
-    z_wall = 0.5 * (b.pocket.geom.z_max + 0.092)  # the sidewall's centre line (robot.urdf)
-    start = hp + R @ np.array([0.0, -BALL_RADIUS - 0.05, z_wall])
-    v_in = 4.0
-    p.resetBasePositionAndOrientation(b._ball_id, start.tolist(), [0, 0, 0, 1], physicsClientId=b.client)
-    p.resetBaseVelocity(b._ball_id, (R[:, 1] * v_in).tolist(), [0, 0, 0], physicsClientId=b.client)
-    b.pocket.take_contacts()
-    frame = net = False
-    for _ in range(int(0.05 * 600)):
-        b._physics_step()
-        touched = b.pocket.take_contacts()
-        frame |= touched.frame
-        net |= touched.net
-    v = np.array(p.getBaseVelocity(b._ball_id, physicsClientId=b.client)[0])
-    b.close()
-    assert frame and not net
-    assert -(R[:, 1] @ v) > 0.6 * v_in  # rebounds out of the mouth with most of its speed
-
-
-@pytest.mark.parametrize("model", ["mesh", "rigid"])
-def test_a_ball_hitting_the_back_of_the_pocket_touches_the_head_not_the_pocket(robot, model):
+def throw_at_held_head(robot, model: str, start_local, velocity_local, seconds: float = 0.05):
+    """Hold the head in the home pose (servo), launch a ball from head-frame ``start_local`` with
+    head-frame ``velocity_local``; returns (touched frame, touched pocket, final velocity in the
+    head frame)."""
     b = make_backend(600.0, NetConfig(model=model), robot)
     q = head_pose(robot, "facing")
     b.reset(PARKED, q0=q)
     hp, R = robot.fk(q)
-    start = hp + R @ np.array([0.0, 0.072 + BALL_RADIUS + 0.04, 0.0])  # behind the pocket
+    start = hp + R @ np.asarray(start_local)
     p.resetBasePositionAndOrientation(b._ball_id, start.tolist(), [0, 0, 0, 1], physicsClientId=b.client)
-    p.resetBaseVelocity(b._ball_id, (-R[:, 1] * 3.0).tolist(), [0, 0, 0], physicsClientId=b.client)
+    p.resetBaseVelocity(b._ball_id, (R @ np.asarray(velocity_local)).tolist(), [0, 0, 0], physicsClientId=b.client)
     b.pocket.take_contacts()
     frame = net = False
-    for _ in range(int(0.05 * 600)):
+    for _ in range(int(seconds * 600)):
         b._physics_step()
         touched = b.pocket.take_contacts()
         frame |= touched.frame
         net |= touched.net
     v = np.array(p.getBaseVelocity(b._ball_id, physicsClientId=b.client)[0])
     b.close()
+    return frame, net, R.T @ v
+
+
+def test_rim_hit_bounces_off_the_frame(robot):
+    """A ball onto the top of a sidewall (the rigid frame) of a head facing the thrower (held by
+    the servo: near-rigid) keeps most of its normal speed (frame restitution 0.7) and touches
+    no mesh."""
+    z_wall = 0.5 * (0.080 + 0.092)  # the sidewall's centre line (robot.urdf)
+    frame, net, v = throw_at_held_head(robot, "mesh", [0.0, -BALL_RADIUS - 0.05, z_wall], [0.0, 4.0, 0.0])
     assert frame and not net
-    assert R[:, 1] @ v > 0.0  # pushed back out behind the head
+    assert -v[1] > 0.6 * 4.0  # rebounds out of the mouth with most of its speed
+
+
+@pytest.mark.parametrize("model", ["mesh", "rigid"])
+def test_a_ball_hitting_the_back_of_the_pocket_touches_the_head_not_the_pocket(robot, model):
+    behind = [0.0, 0.072 + BALL_RADIUS + 0.04, 0.0]  # behind the bucket's floor / the mesh
+    frame, net, v = throw_at_held_head(robot, model, behind, [0.0, -3.0, 0.0])
+    assert frame and not net
+    assert v[1] > 0.0  # pushed back out behind the head
 
 
 def test_rim_hit_is_classified_by_the_taxonomy(robot):
