@@ -69,7 +69,8 @@ class HybridSwitchTunable:
 
     def export(self, path: Path, x: np.ndarray, metadata: dict) -> Path:
         out = Path(path).with_suffix(".yaml")
-        atomic_write_text(out, tuned_yaml(f"{self.controller.name}_tuned", self.space().as_dict(x), metadata))
+        atomic_write_text(out, tuned_yaml(f"{self.controller.name}_tuned", self.space().as_dict(x), metadata,
+                                          fixed={"switch_rule": self.controller.switch_rule}))
         return out
 
     def arrays(self) -> dict[str, np.ndarray]:

@@ -55,11 +55,12 @@ class Rollout:
     error: str = ""
 
 
-def tuned_yaml(name: str, values: dict[str, float], metadata: dict) -> str:
+def tuned_yaml(name: str, values: dict[str, float], metadata: dict, fixed: dict[str, str] | None = None) -> str:
     """A ``# @package controller`` Hydra config that sets ``values`` and ``name`` (the export of
     a tunable over config fields; append it to a run with ``+tune/tuned=<file stem>`` when it
-    lives in ``conf/tune/tuned/``)."""
+    lives in ``conf/tune/tuned/``). ``fixed``: non-tuned settings the values only make sense with."""
     facts = ", ".join(f"{k}={metadata[k]}" for k in sorted(metadata) if isinstance(metadata[k], (int, float, str)))
     lines = ["# @package controller", f"# Tuned by python -m harness.tune; {facts}", f"name: {name}"]
+    lines += [f"{k}: {v}" for k, v in (fixed or {}).items()]  # settings the values were tuned under
     lines += [f"{k}: {float(v)!r}" for k, v in values.items()]
     return "\n".join(lines) + "\n"
