@@ -58,19 +58,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from controllers.bgs.pretrain import PretrainConfig
-from harness.config import ConfigError, config_hash, register, schema_of, to_domain, validate
+from harness.config import ConfigError, config_hash, validate
 from harness.rewards import RewardConfig
 from harness.tune.bgs import BGSConfig
-from harness.tune.checkpoint import STATE_FILE
-from harness.tune.config import root_schema_with
+from harness.tune.checkpoint import STATE_FILE  # noqa: F401 - the run dir's names, part of this CLI's API
+from harness.tune.config import node_config, register_root
 from harness.tune.evaluator import WORKERS, candidate_throws, reachable_throws
 from harness.tune.objectives import RewardObjective
 from harness.tune.strategies import BGSStrategy
-from harness.tune.tuner import LOG_FILE, Schedule, Start, World, run_tuner
+from harness.tune.tuner import LOG_FILE, Schedule, Start, World, run_tuner  # noqa: F401 - LOG_FILE as above
 
 PHASES = ("sim", "finetune")
 BGS_TARGET = "controllers.bgs.BGSController"
@@ -157,40 +156,14 @@ class TrainConfig:
 
 # ----------------------------------------------------------------------------- config plumbing
 
-_REGISTERED = False
-
-
 def register_train() -> None:
     """Store ``base_train_config`` (RootSchema + ``train``) in Hydra's ConfigStore (idempotent)."""
-    global _REGISTERED
-    register()
-    if _REGISTERED:
-        return
-    ConfigStore.instance().store(name="base_train_config",
-                                 node=root_schema_with("train", schema_of(TrainConfig), "TrainRootSchema"))
-    _REGISTERED = True
+    register_root("base_train_config", "train", TrainConfig, "TrainRootSchema")
 
 
 def train_config(node: DictConfig | dict) -> TrainConfig:
     """The ``train`` node -> :class:`TrainConfig`; ConfigError names ``train.<field>``."""
-    values = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else dict(node)
-    known = {f.name for f in dataclasses.fields(TrainConfig)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ConfigError(f"train.{unknown[0]} is not a training option (known: {sorted(known)})")
-    try:
-        return to_domain(TrainConfig, values)
-    except ConfigError:
-        raise
-    except (ValueError, TypeError) as exc:
-        msg = str(exc)
-        if msg.startswith("train."):
-            pass
-        elif msg.startswith(("reward.", "pretrain.")):
-            msg = "train." + msg
-        else:
-            msg = f"train: {msg}"
-        raise ConfigError(msg) from None
+    return node_config(TrainConfig, node, "train", "training", {"reward.": "train.", "pretrain.": "train."})
 
 
 RESUMABLE_TRAIN_KEYS = ("iterations", "max_episodes", "workers", "n_workers", "ray_address", "export_path",

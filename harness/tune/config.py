@@ -89,9 +89,6 @@ class TuneConfig:
                               f"controllers.sqp.tunable.SQPTunable), got {self.tunable!r}")
 
 
-_REGISTERED = False
-
-
 def root_schema_with(node: str, schema: type, name: str) -> type:
     """``RootSchema`` plus one field ``node`` of ``schema`` (a ``base_<x>_config`` root)."""
     hints = typing.get_type_hints(RootSchema)
@@ -101,35 +98,50 @@ def root_schema_with(node: str, schema: type, name: str) -> type:
     return dataclasses.make_dataclass(name, fields)
 
 
-def register_tune() -> None:
-    """Store ``base_tune_config`` (RootSchema + ``tune``) in Hydra's ConfigStore (idempotent)."""
-    global _REGISTERED
+_STORED: set[str] = set()
+
+
+def register_root(name: str, node: str, cls: type, schema_name: str) -> None:
+    """Store ``name`` (RootSchema + ``node`` validated by the frozen ``cls``) in Hydra's
+    ConfigStore, after the harness's own schemas (idempotent)."""
     register()
-    if _REGISTERED:
+    if name in _STORED:
         return
-    ConfigStore.instance().store(name="base_tune_config",
-                                 node=root_schema_with("tune", schema_of(TuneConfig), "TuneRootSchema"))
-    _REGISTERED = True
+    ConfigStore.instance().store(name=name, node=root_schema_with(node, schema_of(cls), schema_name))
+    _STORED.add(name)
 
 
-def tune_config(node: DictConfig | dict) -> TuneConfig:
-    """The ``tune`` node -> :class:`TuneConfig`; ConfigError names ``tune.<field>``."""
+def node_config(cls: type, node: DictConfig | dict, key: str, what: str, prefixes: dict[str, str]) -> Any:
+    """A top-level node (``train`` / ``tune``) -> the frozen ``cls``; ConfigError names
+    ``<key>.<field>`` (nested schemas' messages starting with a ``prefixes`` key get its value
+    in front, e.g. ``reward.`` -> ``tune.objective.reward.``)."""
     values = OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else dict(node)
-    known = {f.name for f in dataclasses.fields(TuneConfig)}
+    known = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - known)
     if unknown:
-        raise ConfigError(f"tune.{unknown[0]} is not a tuning option (known: {sorted(known)})")
+        raise ConfigError(f"{key}.{unknown[0]} is not a {what} option (known: {sorted(known)})")
     try:
-        return to_domain(TuneConfig, values)
+        return to_domain(cls, values)
     except ConfigError:
         raise
     except (ValueError, TypeError) as exc:
         msg = str(exc)
-        if msg.startswith("reward."):
-            msg = "tune.objective." + msg
-        elif not msg.startswith("tune."):
-            msg = f"tune: {msg}"
+        front = next((v for p, v in prefixes.items() if msg.startswith(p)), None)
+        if front is not None:
+            msg = front + msg
+        elif not msg.startswith(f"{key}."):
+            msg = f"{key}: {msg}"
         raise ConfigError(msg) from None
+
+
+def register_tune() -> None:
+    """Store ``base_tune_config`` (RootSchema + ``tune``) in Hydra's ConfigStore (idempotent)."""
+    register_root("base_tune_config", "tune", TuneConfig, "TuneRootSchema")
+
+
+def tune_config(node: DictConfig | dict) -> TuneConfig:
+    """The ``tune`` node -> :class:`TuneConfig`; ConfigError names ``tune.<field>``."""
+    return node_config(TuneConfig, node, "tune", "tuning", {"reward.": "tune.objective."})
 
 
 def resume_key(cfg: DictConfig) -> str:
