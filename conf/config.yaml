@@ -28,17 +28,28 @@ loop:
 
 hydra:
   job:
-    name: agile-catch   # the job's log is <run dir>/agile-catch.log (was __main__.log), SLURM job name
+    name: agile-catch   # job name (SLURM); the job's log is <run dir>/_run.log (job_logging below)
     config:
       override_dirname:
         exclude_keys: [controller, thrower, backend, seed, trials, progress, start_trial,
                        save_trajectories, sweep_name, hydra.launcher, hydra/launcher,
                        hydra.launcher.n_jobs, experiment, +experiment]
+  # Run directory: <controller>/<thrower>/<backend>/seed<N>/ + one key=value segment per other
+  # override (Hive style: pyarrow/DuckDB read them as columns) + the leaf "run" (resolver
+  # overrides_path, harness/sweep.py): no run directory lies inside another. trials/start_trial
+  # are not part of it, so shards of one run share a directory.
   run:
-    dir: outputs/${hydra:runtime.choices.controller}/${hydra:runtime.choices.thrower}/${hydra:runtime.choices.backend}/seed${seed}/${hydra:job.override_dirname}
+    dir: outputs/${hydra:runtime.choices.controller}/${hydra:runtime.choices.thrower}/${hydra:runtime.choices.backend}/seed${seed}/${overrides_path:${hydra:overrides.task},${hydra:job.config.override_dirname.exclude_keys}}
   sweep:
     dir: multirun/${sweep_name}
-    subdir: ${hydra:runtime.choices.controller}/${hydra:runtime.choices.thrower}/${hydra:runtime.choices.backend}/seed${seed}/${hydra:job.override_dirname}
+    subdir: ${hydra:runtime.choices.controller}/${hydra:runtime.choices.thrower}/${hydra:runtime.choices.backend}/seed${seed}/${overrides_path:${hydra:overrides.task},${hydra:job.config.override_dirname.exclude_keys}}
+  output_subdir: null   # .hydra/ is written by harness.run once a start is accepted (a refused one changes nothing)
+  job_logging:
+    handlers:
+      file:
+        filename: ${hydra.runtime.output_dir}/_run.log   # "_": not a table for pyarrow/DuckDB
   callbacks:
+    preflight:
+      _target_: harness.run.PreflightCallback
     aggregate_sweep:
       _target_: harness.sweep_callback.AggregateSweepCallback

@@ -73,16 +73,32 @@ def schema_of(cls: type, target: str | None = None) -> type:
     return schema
 
 
-def to_domain(cls: type, values: dict) -> Any:
-    """Build the frozen ``cls`` (recursively) from a plain dict; runs its validation."""
+def unknown_keys(values: dict, known: list[str], prefix: str = "") -> None:
+    """Raise ConfigError naming the first key of ``values`` not in ``known`` (a typo'd or ``+``
+    override), with the closest valid key; ``prefix``: the dotted path of ``values``."""
+    import difflib
+
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        key = unknown[0]
+        close = difflib.get_close_matches(key, known, n=1)
+        hint = f"did you mean {prefix}{close[0]}?" if close else f"valid keys: {', '.join(sorted(known))}"
+        raise ConfigError(f"{prefix}{key} is not a config key ({hint})")
+
+
+def to_domain(cls: type, values: dict, prefix: str = "") -> Any:
+    """Build the frozen ``cls`` (recursively) from a plain dict; runs its validation. A key that
+    is not a field raises ConfigError naming it (``prefix``: the dotted path of ``values``)."""
     hints = typing.get_type_hints(cls)
+    unknown_keys(values, [f.name for f in dataclasses.fields(cls)], prefix)
     kwargs = {}
     for f in dataclasses.fields(cls):
         if f.name not in values:
             continue
         v = values[f.name]
         tp = hints[f.name]
-        kwargs[f.name] = to_domain(tp, v) if dataclasses.is_dataclass(tp) and isinstance(v, dict) else v
+        nested = dataclasses.is_dataclass(tp) and isinstance(v, dict)
+        kwargs[f.name] = to_domain(tp, v, f"{prefix}{f.name}.") if nested else v
     return cls(**kwargs)
 
 
@@ -167,7 +183,9 @@ def _domain_of(node: DictConfig, group: str) -> Any:
     if schema_name in _TARGETS and target != _TARGETS[schema_name]:
         raise ConfigError(f"{group}._target_ is set by its plugin ({_TARGETS[schema_name]!r}), got {target!r}")
     try:
-        return to_domain(cls, values)
+        return to_domain(cls, values, f"{group}.")
+    except ConfigError:
+        raise
     except (ValueError, TypeError) as exc:
         msg = str(exc)
         if not msg.startswith(group):

@@ -5,20 +5,41 @@ tests between controllers that faced the same throw ledger.
 of every multirun through :class:`harness.sweep_callback.AggregateSweepCallback` (Hydra lives
 there, so readers of sweeps never import it). A job that failed or never finished
 still contributes the trials it recorded, and is listed.
+
+Each job is read from its own run directory only (:func:`harness.records.load_trials`), with
+its overrides from its ``_job.json``: a trial is never counted under a configuration it was not
+run with. Jobs whose tables lag their journal are rebuilt from it and said so in ``problems``.
+
+The run layout (:func:`overrides_path`): ``<controller>/<thrower>/<backend>/seed<N>/`` then one
+``key=value`` segment per override (Hive style, so ``pyarrow.dataset(sweep_dir,
+partitioning="hive")`` gives them as columns), then the leaf ``run``: no run directory lies
+inside another.
 """
 
 from __future__ import annotations
 
-import json
+import hashlib
 import re
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import quote, unquote
 
 import pandas as pd
 
-from harness.records import JOB_STATUS, TRIALS_FILE, atomic_write_text, read_trials
-from harness.stats import format_markdown, mcnemar_table, sweep_table
+from harness.records import (
+    TrialTable,
+    atomic_write_text,
+    find_runs,
+    load_trials,
+    read_identity,
+    read_status,
+)
+from harness.stats import format_markdown, mcnemar_table, summary_table, sweep_table
+
+RUN_LEAF = "run"  # the last segment of every run directory
+SUMMARY_FILES = ("_summary.csv", "_summary.md", "_paired.csv", "_matrix.csv")  # in a sweep directory
+_MAX_SEGMENT = 200  # bytes; a longer override segment is replaced by its key and a hash
 
 
 @dataclass(frozen=True)
@@ -27,52 +48,145 @@ class SweepResult:
     table: pd.DataFrame  # sweep_table: one block per job
     paired: pd.DataFrame  # mcnemar_table
     incomplete: list[tuple[str, str]]  # (job dir, status) of jobs that did not complete
+    matrix: pd.DataFrame = field(default_factory=pd.DataFrame)  # matrix_table
+    problems: list[str] = field(default_factory=list)  # refused jobs, damaged files, rebuilt tables
+    overrides: dict[str, dict[str, str]] = field(default_factory=dict)  # job -> its overrides
+
+
+@dataclass(frozen=True)
+class JobRecords:
+    """One job as read from its run directory alone."""
+
+    path: Path
+    status: dict  # harness.records.read_status
+    overrides: dict[str, str]  # from _job.json, else from the path
+    table: TrialTable | None  # None: no records (or refused: see problems)
+    problems: tuple[str, ...]
 
 
 def find_jobs(sweep_dir: Path) -> list[Path]:
-    """Job directories under ``sweep_dir``: those with a job status or a trials table."""
-    sweep_dir = Path(sweep_dir)
-    found = {p.parent for p in sweep_dir.rglob(JOB_STATUS)} | {p.parent for p in sweep_dir.rglob(TRIALS_FILE)}
-    return sorted(found)
+    """Run directories at or below ``sweep_dir`` (:func:`harness.records.find_runs`)."""
+    return find_runs(sweep_dir)
+
+
+def job_overrides(job: Path) -> dict[str, str]:
+    """The overrides a job was run with: its ``_job.json``, else parsed from its path."""
+    with_identity = None
+    try:
+        with_identity = read_identity(job)
+    except ValueError:
+        pass
+    if with_identity and isinstance(with_identity.get("overrides"), dict):
+        return {str(k): str(v) for k, v in with_identity["overrides"].items()}
+    return parse_overrides(job)
+
+
+def read_job(job: Path, name: str | None = None) -> JobRecords:
+    """Read one job; problems (refused or damaged records, a table rebuilt from the journal)
+    are lines naming the job, never exceptions."""
+    job = Path(job)
+    name = name or str(job)
+    status = read_status(job)
+    problems: list[str] = []
+    table = None
+    try:
+        table = load_trials(job)
+    except FileNotFoundError:
+        pass
+    except ValueError as exc:  # records of another schema version
+        problems.append(f"refused {name}: {exc}")
+    except Exception as exc:  # noqa: BLE001 - one unreadable job must not hide the others
+        problems.append(f"could not read {name}: {type(exc).__name__}: {exc}")
+    if table is not None:
+        problems += [f"{name}: {p}" for p in table.problems]
+        if table.from_journal and status.get("status") not in ("running",):
+            problems.append(
+                f"{name}: {table.from_journal} trial(s) were not in its Parquet tables (missing or stale) "
+                "and were read from its journal; re-run the same command to rewrite the tables"
+            )
+    return JobRecords(job, status, job_overrides(job), table, tuple(problems))
 
 
 def collect(sweep_dir: Path) -> SweepResult:
     sweep_dir = Path(sweep_dir)
-    frames, incomplete = [], []
+    frames, incomplete, problems, overrides = [], [], [], {}
     for job in find_jobs(sweep_dir):
-        status_file = job / JOB_STATUS
-        status = json.loads(status_file.read_text()).get("status", "unknown") if status_file.exists() else "unknown"
+        rel = job.relative_to(sweep_dir).as_posix()
+        rec = read_job(job, rel)
+        problems += rec.problems
+        overrides[rel] = rec.overrides
+        status = str(rec.status.get("status", "unknown"))
         if status != "complete":
-            incomplete.append((str(job.relative_to(sweep_dir)), status))
-        if (job / TRIALS_FILE).exists():
-            df = read_trials(job)
-            df.insert(0, "job", str(job.relative_to(sweep_dir)))
+            incomplete.append((rel, status))
+        if rec.table is not None and len(rec.table.frame):
+            df = rec.table.frame.copy()
+            df.insert(0, "job", rel)
             frames.append(df)
     if not frames:
-        raise FileNotFoundError(f"no {TRIALS_FILE} found under {sweep_dir}")
+        raise FileNotFoundError(f"no trial records found under {sweep_dir}")
     trials = pd.concat(frames, ignore_index=True)
     by = ["controller", "thrower", "backend", "job"]
     table = sweep_table(trials, by=by)
-    paired = _paired(trials)
-    return SweepResult(trials, table, paired, incomplete)
+    paired = _paired(trials, overrides)
+    matrix = matrix_table(trials, overrides)
+    return SweepResult(trials, table, paired, incomplete, matrix, problems, overrides)
+
+
+def overrides_path(task_overrides, exclude_keys) -> str:
+    """The run directory's tail for a job's task overrides (the ``overrides_path`` resolver of
+    ``conf/config.yaml``): one ``key=value`` segment per override whose key is not in
+    ``exclude_keys``, sorted by key, the value URI-encoded (``/`` and ``,`` are safe; a segment
+    over 200 bytes keeps its key and gets ``sha-<hash>``), then the leaf ``run``. E.g.
+    ``["thrower.yaw_deg=-9.5", "trials=5"]`` -> ``thrower.yaw_deg=-9.5/run``."""
+    exclude = {str(k).lstrip("+~") for k in exclude_keys}
+    items = {}
+    for ov in task_overrides:
+        ov = str(ov)
+        if "=" not in ov:
+            continue
+        key, value = ov.split("=", 1)
+        key = key.lstrip("+~")
+        if key in exclude:
+            continue
+        items[key] = value
+    segments = []
+    for key in sorted(items):
+        seg = f"{quote(key, safe='.')}={quote(items[key], safe='')}"
+        if len(seg.encode()) > _MAX_SEGMENT:
+            seg = f"{quote(key, safe='.')}=sha-{hashlib.sha256(items[key].encode()).hexdigest()[:16]}"
+        segments.append(seg)
+    return "/".join([*segments, RUN_LEAF])
+
+
+def overrides_of(task_overrides, exclude_keys) -> dict[str, str]:
+    """The overrides :func:`overrides_path` puts in the path, as a dict (written to ``_job.json``)."""
+    exclude = {str(k).lstrip("+~") for k in exclude_keys}
+    out = {}
+    for ov in map(str, task_overrides):
+        if "=" in ov:
+            key, value = ov.split("=", 1)
+            if key.lstrip("+~") not in exclude:
+                out[key.lstrip("+~")] = value
+    return dict(sorted(out.items()))
 
 
 _OVERRIDE_ITEM = re.compile(r"^[+~]{0,2}[A-Za-z_][\w.\-/]*=.*$")
 
 
 def parse_overrides(job_path: Path | str) -> dict[str, str]:
-    """Hydra ``override_dirname`` items (``key=value`` joined by commas) found in the path's
-    components, e.g. ``.../seed0/thrower.yaw_deg=-9.5`` -> ``{"thrower.yaw_deg": "-9.5"}``."""
+    """The ``key=value`` items in the path's components: one per segment (:func:`overrides_path`,
+    URI-decoded) or Hydra ``override_dirname`` items joined by commas (the older layout), e.g.
+    ``.../seed0/thrower.yaw_deg=-9.5/run`` -> ``{"thrower.yaw_deg": "-9.5"}``."""
     out: dict[str, str] = {}
     for part in Path(job_path).parts:
         if "=" not in part:
             continue
         items = part.split(",")
-        if not all(_OVERRIDE_ITEM.match(it) for it in items):
+        if not all(_OVERRIDE_ITEM.match(unquote(it.split("=", 1)[0]) + "=") for it in items):
             continue
         for it in items:
             key, value = it.split("=", 1)
-            out[key.lstrip("+~")] = value
+            out[unquote(key).lstrip("+~")] = unquote(value)
     return out
 
 
@@ -83,37 +197,63 @@ def controller_label(controller: str, overrides: dict[str, str]) -> str:
     return controller + (f" [{','.join(f'{k}={v}' for k, v in own)}]" if own else "")
 
 
-def _paired(trials: pd.DataFrame) -> pd.DataFrame:
+def _condition(job: str, overrides: dict[str, str]) -> str:
+    """thrower/backend (from the job path) plus the job's non-controller overrides."""
+    other = sorted((k, v) for k, v in overrides.items() if not k.startswith("controller."))
+    return "/".join(Path(job).parts[1:3]) + "".join(f" {k}={v}" for k, v in other)
+
+
+def _labelled(trials: pd.DataFrame, overrides: dict[str, dict[str, str]]) -> pd.DataFrame:
+    df = trials.copy()
+    ovs = [overrides.get(job) if overrides.get(job) is not None else parse_overrides(job) for job in df["job"]]
+    df["controller"] = [controller_label(str(c), ov) for c, ov in zip(df["controller"], ovs)]
+    df["condition"] = [_condition(job, ov) for job, ov in zip(df["job"], ovs)]
+    return df
+
+
+def matrix_table(trials: pd.DataFrame, overrides: dict[str, dict[str, str]] | None = None) -> pd.DataFrame:
+    """Controller (rows) x condition (columns): ``rate% (ci_low–ci_high) n=N`` per cell, the
+    Clopper–Pearson 95% interval over reachable throws; empty where a pair never ran."""
+    df = _labelled(trials, overrides or {})
+    cells: dict[str, dict[str, str]] = {}
+    for (ctrl, cond), g in df.groupby(["controller", "condition"], sort=True):
+        row = summary_table(g).set_index("split").loc["all"]
+        n = int(row["n"])
+        cells.setdefault(ctrl, {})[cond] = (
+            f"{100 * row['rate']:.1f}% ({100 * row['ci_low']:.1f}–{100 * row['ci_high']:.1f}) n={n}" if n else "n=0")
+    conditions = sorted({c for row in cells.values() for c in row})
+    out = pd.DataFrame([{"controller": c, **{k: cells[c].get(k, "") for k in conditions}} for c in sorted(cells)])
+    return out
+
+
+def _paired(trials: pd.DataFrame, overrides: dict[str, dict[str, str]] | None = None) -> pd.DataFrame:
     """McNemar between controllers (labels: :func:`controller_label`) on the same condition:
     the thrower option and backend from the job path plus the job's non-controller overrides
     (so e.g. yaw sweeps pair per angle); seeds are pooled, trials pair on (seed, trial). The
     report (``reports/load.py``) labels jobs with the same two functions."""
-    df = trials.copy()
-    labels, conditions = [], []
-    for job, ctrl in zip(df["job"], df["controller"]):
-        ov = parse_overrides(job)
-        parts = Path(job).parts
-        other = sorted((k, v) for k, v in ov.items() if not k.startswith("controller."))
-        conditions.append("/".join(parts[1:3]) + "".join(f" {k}={v}" for k, v in other))
-        labels.append(controller_label(str(ctrl), ov))
-    df["controller"], df["condition"] = labels, conditions
-    return mcnemar_table(df, by=("thrower", "backend", "condition"))
+    return mcnemar_table(_labelled(trials, overrides or {}), by=("thrower", "backend", "condition"))
 
 
 def aggregate_sweep(sweep_dir: Path) -> SweepResult:
-    """Write ``summary.csv``/``summary.md`` (and ``paired.csv``) into ``sweep_dir``."""
+    """Write ``_summary.csv``/``_summary.md``, ``_paired.csv`` and ``_matrix.csv`` into
+    ``sweep_dir`` (``_``: pyarrow and DuckDB read the directory's tables only)."""
     sweep_dir = Path(sweep_dir)
     res = collect(sweep_dir)
-    atomic_write_text(sweep_dir / "summary.csv", res.table.to_csv(index=False))
-    atomic_write_text(sweep_dir / "paired.csv", res.paired.to_csv(index=False))
-    parts = ["# Sweep summary", "", format_markdown(res.table), ""]
+    csv, md, paired, matrix = (sweep_dir / name for name in SUMMARY_FILES)
+    atomic_write_text(csv, res.table.to_csv(index=False))
+    atomic_write_text(paired, res.paired.to_csv(index=False))
+    atomic_write_text(matrix, res.matrix.to_csv(index=False))
+    parts = ["# Sweep summary", "", "## Catch rate (95% CI), controller x condition", "",
+             format_markdown(res.matrix), "", "## Per job", "", format_markdown(res.table), ""]
     if len(res.paired):
         parts += ["## Paired comparisons (exact McNemar, same throws)", "", format_markdown(res.paired), ""]
     if res.incomplete:
         parts += ["## Jobs that did not complete", ""]
         parts += [f"- `{job}`: {status}" for job, status in res.incomplete]
         parts.append("")
-    atomic_write_text(sweep_dir / "summary.md", "\n".join(parts))
+    if res.problems:
+        parts += ["## Problems", "", *(f"- {p}" for p in res.problems), ""]
+    atomic_write_text(md, "\n".join(parts))
     return res
 
 
@@ -123,7 +263,11 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m harness.sweep SWEEP_DIR", file=sys.stderr)
         return 2
     res = aggregate_sweep(Path(argv[0]))
+    for p in res.problems:
+        print(f"warning: {p}", file=sys.stderr)
     print(format_markdown(res.table))
+    print()
+    print(format_markdown(res.matrix))
     return 0
 
 

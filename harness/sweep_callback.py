@@ -26,8 +26,12 @@ class AggregateSweepCallback(Callback):
         except FileNotFoundError as exc:  # no job recorded a single trial
             print(f"sweep aggregation: {exc}", file=sys.stderr)
             raise SystemExit(1) from None
-        print(f"\nSweep summary ({sweep_dir}/summary.md)")
+        print(f"\nSweep summary ({sweep_dir}/_summary.md)")
         print(format_markdown(res.table))
+        print("\nCatch rate (95% CI), controller x condition")
+        print(format_markdown(res.matrix))
+        for problem in res.problems:
+            print(f"warning: {problem}", file=sys.stderr)
         if len(res.paired):
             print("\nPaired comparisons (exact McNemar)")
             print(format_markdown(res.paired))

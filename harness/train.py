@@ -201,7 +201,8 @@ def initial_policy(tc: TrainConfig, run, robot, run_dir: Path, log) -> tuple[np.
 
     arch = run.controller.arch()
     if tc.init_checkpoint:
-        ck = load_checkpoint(resolve_checkpoint(tc.init_checkpoint))
+        key = "train.init_checkpoint"
+        ck = load_checkpoint(resolve_checkpoint(tc.init_checkpoint, key=key), key=key)
         if ck.arch != arch:
             raise ConfigError(f"train.init_checkpoint: architecture {ck.arch} differs from controller's {arch}")
         return np.asarray(ck.theta, np.float32), ck.normaliser, {"init": str(tc.init_checkpoint)}

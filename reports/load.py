@@ -2,10 +2,12 @@
 
 Nothing is re-run. A directory given on the command line may be
 
-* a single run directory (it holds ``trials.parquet``),
-* a sweep directory (job directories ``controller/thrower/backend/seedN/<overrides>/`` below it,
-  each with ``trials.parquet`` and ``job_status.json``), read job by job with
-  :func:`harness.sweep.collect` so that one job with refused records does not hide the others,
+* a single run directory (its records: ``trials.parquet``, Parquet parts, ``_journal/``),
+* a sweep directory (run directories ``controller/thrower/backend/seedN/<key=value/...>/run/``
+  below it), read job by job with :func:`harness.sweep.read_job`: each job's own records only
+  (never a directory below it), its overrides from its ``_job.json``, a table missing or behind
+  its journal rebuilt from the journal and said so, and one job with refused records never
+  hiding the others,
 * a directory holding training logs (``train_log.csv`` / ``train_log.jsonl``,
   :mod:`harness.training_log`),
 
@@ -38,7 +40,6 @@ did not complete are listed; each problem is a line in :attr:`ReportData.problem
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,10 +47,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from harness.records import TRIALS_FILE
-from harness.records import JOB_STATUS
+from harness.records import JOB_STATUS, TRIALS_FILE
+from harness.records import trace_path as _trace_path
 from harness.stats import reachable_mask  # noqa: F401  (re-exported for the report modules)
-from harness.sweep import collect, controller_label, find_jobs, parse_overrides
+from harness.sweep import controller_label, find_jobs, parse_overrides, read_job
 from harness.training_log import (
     TrainingLog,
     TrainingLogError,
@@ -93,10 +94,11 @@ def _float(text: str) -> float:
         return math.nan
 
 
-def label_job(df: pd.DataFrame, job_path: Path) -> pd.DataFrame:
-    """Add controller/condition/yaw labels (module docstring) to one job's records."""
+def label_job(df: pd.DataFrame, job_path: Path, overrides: dict[str, str] | None = None) -> pd.DataFrame:
+    """Add controller/condition/yaw labels (module docstring) to one job's records;
+    ``overrides``: the job's own (``_job.json``), else parsed from ``job_path``."""
     df = df.copy()
-    overrides = parse_overrides(job_path)
+    overrides = parse_overrides(job_path) if overrides is None else overrides
     other_ov = {k: v for k, v in overrides.items() if not k.startswith("controller.") and k != "thrower.yaw_deg"}
     df.insert(0, "controller_name", df["controller"].astype(str))
     df["controller"] = [controller_label(c, overrides) for c in df["controller_name"]]
@@ -144,45 +146,27 @@ def _join(label: str, rel: str) -> str:
     return f"{label}/{rel}" if label and rel else (label or rel)
 
 
-def _job_status(job: Path) -> tuple[str, int | None, str]:
-    path = job / JOB_STATUS
-    if not path.exists():
-        return ("unknown", None, "")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        return ("unreadable", None, f"{JOB_STATUS}: {exc}")
-    error = str(data.get("error", "") or "")
-    finished = data.get("finished_trials")
-    return (str(data.get("status", "unknown")), int(finished) if finished is not None else None, error)
-
-
 def _load_records(root: Path, label: str, data: ReportData, frames: list[pd.DataFrame]) -> int:
     """Read every job under ``root``; returns the number of jobs found."""
     jobs = find_jobs(root)
     for job in jobs:
         rel = job.relative_to(root).as_posix()
         name = _join(label, rel) or root.resolve().name
-        status, finished, error = _job_status(job)
-        if (job / TRIALS_FILE).exists():
-            try:
-                res = collect(job)
-            except ValueError as exc:  # records of another schema version (read_trials)
-                data.problems.append(f"refused {name}: {exc}")
-                continue
-            except Exception as exc:  # noqa: BLE001 - an unreadable table must not stop the report
-                data.problems.append(f"could not read {name}: {type(exc).__name__}: {exc}")
-                continue
-            # collect(job) sees the job itself as "."; its `incomplete` carries the job status
-            for _, st in res.incomplete:
-                data.incomplete.append(Incomplete(name, st, finished, error))
-            df = res.trials.drop(columns="job")
-            df = label_job(df, job)
-            df.insert(0, "job", name)
-            df["_job_dir"] = str(job.resolve())
-            frames.append(df)
-        elif status != "complete":
-            data.incomplete.append(Incomplete(name, status, finished if finished is not None else 0, error))
+        rec = read_job(job, name)
+        data.problems += rec.problems
+        status = str(rec.status.get("status", "unknown"))
+        finished = rec.status.get("finished_trials")
+        finished = int(finished) if finished is not None else None
+        error = str(rec.status.get("error", "") or "")
+        if status != "complete":
+            n = finished if finished is not None else (len(rec.table.frame) if rec.table is not None else 0)
+            data.incomplete.append(Incomplete(name, status, n, error))
+        if rec.table is None or not len(rec.table.frame):
+            continue
+        df = label_job(rec.table.frame, job, rec.overrides)
+        df.insert(0, "job", name)
+        df["_job_dir"] = str(job.resolve())
+        frames.append(df)
     return len(jobs)
 
 
@@ -238,7 +222,7 @@ def load_dirs(dirs: list[Path], exclude: Path | None = None) -> ReportData:
 
 def trace_path(row) -> Path:
     """Where a trial's saved EpisodeTrace lives (it may not exist)."""
-    return Path(row["_job_dir"]) / "trajectories" / f"{int(row['trial']):05d}.npz"
+    return _trace_path(Path(row["_job_dir"]), int(row["trial"]))
 
 
 def has_trace(row) -> bool:

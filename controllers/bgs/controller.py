@@ -35,7 +35,7 @@ from controllers.bgs.policy import NumpyPolicy, PolicyArch, apply, num_params, p
 from harness.limits import JointLimits, integrate_velocity
 from harness.policy_inputs import InputAssembler, InputScaling
 from harness.protocols import CONTROL_PERIOD_S, Command, ControllerStats, Observation
-from harness.records import atomic_path
+from harness.records import atomic_path, open_npz
 
 CHECKPOINT_FORMAT = 1
 INFERENCE = ("numpy", "jax")
@@ -76,8 +76,9 @@ def save_checkpoint(
         )
 
 
-def resolve_checkpoint(path: str | os.PathLike) -> str:
-    """``path`` if it exists; a relative path is also tried from the repository root."""
+def resolve_checkpoint(path: str | os.PathLike, key: str = "controller.checkpoint") -> str:
+    """``path`` if it exists; a relative path is also tried from the repository root.
+    ``key``: the config key that named it (in the error)."""
     path = os.fspath(path)
     if os.path.exists(path):
         return path
@@ -86,13 +87,16 @@ def resolve_checkpoint(path: str | os.PathLike) -> str:
     if not os.path.isabs(path) and os.path.exists(candidate):
         return candidate
     raise FileNotFoundError(
-        f"controller.checkpoint: {path!r} does not exist (train a policy first, or build the "
+        f"{key}: {path!r} does not exist (train a policy first, or build the "
         "controller with BGSController.from_params)"
     )
 
 
-def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
-    with np.load(os.fspath(path), allow_pickle=False) as z:
+def load_checkpoint(path: str | os.PathLike, key: str = "controller.checkpoint") -> Checkpoint:
+    """A checkpoint written by :func:`save_checkpoint`; a missing, empty, damaged or foreign file
+    raises ``harness.records.DamagedFile`` (a ValueError) naming ``key`` and the file."""
+    remedy = f"point {key} at a checkpoint written by save_checkpoint (or re-export it)"
+    with open_npz(os.fspath(path), f"policy checkpoint ({key})", remedy) as z:
         fmt = int(z["format"])
         if fmt != CHECKPOINT_FORMAT:
             raise ValueError(f"{path}: checkpoint format {fmt}, this code reads {CHECKPOINT_FORMAT}")

@@ -50,6 +50,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -153,10 +154,30 @@ class SolverOptions:
 # --------------------------------------------------------------------------------------------
 
 
+def _writable(d: Path) -> bool:
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=d, prefix=".probe."):
+            return True
+    except OSError:
+        return False
+
+
 def cache_dir(override: str = "") -> Path:
+    """Where compiled solvers are cached: ``override``, ``$AGILE_CACHE`` or
+    ``~/.cache/agile_catching``; when that is not writable, a warning and a per-user directory
+    in the system temp dir (OSError when neither is writable)."""
     d = Path(override or os.environ.get("AGILE_CACHE") or Path.home() / ".cache" / "agile_catching")
-    d.mkdir(parents=True, exist_ok=True)
-    return d
+    if _writable(d):
+        return d
+    fallback = Path(tempfile.gettempdir()) / f"agile_catching-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+    if not _writable(fallback):
+        warnings.warn(f"SQP solver cache: neither {d} nor {fallback} is writable; running the uncompiled "
+                      "solver (~3x slower). Set AGILE_CACHE to a writable directory.", stacklevel=2)
+        raise OSError(f"no writable solver cache ({d}, {fallback})")
+    warnings.warn(f"SQP solver cache {d} is not writable; compiling into {fallback} instead "
+                  "(set AGILE_CACHE to choose the directory)", stacklevel=2)
+    return fallback
 
 
 def _compiler() -> str | None:

@@ -14,6 +14,8 @@ after a SIGKILL at any instant it holds either the previous or the new state, ne
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,6 +54,6 @@ def load_state(run_dir: Path) -> Checkpoint:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.asarray(z[k]) for k in z.files if k not in _RESERVED}
             return Checkpoint(arrays, json.loads(str(z["extra_json"])), str(z["log_csv"]))
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:  # truncated/garbage
         raise CheckpointError(f"{path}: unreadable tuner state ({type(exc).__name__}: {exc}); "
                               "delete it to start this run over, or use another run dir") from None
