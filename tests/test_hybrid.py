@@ -142,3 +142,27 @@ def test_hybrid_that_never_switches_is_plain_intercept(world):
     for record, _, n_takeovers, _ in run_trials(run, robot, backend, n=1):
         assert n_takeovers == 0 and math.isnan(record.switch_time_s)
         assert record.controller_mode == "intercept"
+
+
+def test_hybrid_policy_tunable_trains_the_policy_phase_in_place(world):
+    """The hybrid's policy phase as a tunable: candidates replace the policy (θ in memory), the
+    SQP phase stays the one built per worker."""
+    from controllers.bgs.controller import load_checkpoint
+    from controllers.bgs.policy import flatten
+    from controllers.hybrid.tunable import HybridPolicyTunable
+
+    run, robot, _ = world
+    tunable = HybridPolicyTunable(run.controller)
+    space = tunable.space()
+    ck = load_checkpoint(ROOT / run.controller.checkpoint)
+    assert space.dim == ck.theta.size and np.array_equal(space.init, ck.theta)
+    assert set(tunable.arrays()) and tunable.with_arrays(tunable.arrays()).space().dim == space.dim
+    factory = tunable.bind(robot, Predictor("ballistic"))
+    try:
+        sqp = factory.hybrid.intercept
+        theta = ck.theta + np.float32(0.01)
+        hybrid = factory.controller(theta)
+        assert hybrid.intercept is sqp and hybrid.policy.name == "bgs"
+        assert np.array_equal(np.asarray(flatten(hybrid.policy.params)[0]), theta)  # the candidate's θ
+    finally:
+        factory.close()

@@ -64,7 +64,23 @@ class BGSPolicyTunable:
     def arrays(self) -> dict[str, np.ndarray]:
         return nz.to_arrays(self.normaliser)
 
+    def with_arrays(self, arrays: dict[str, np.ndarray]) -> "BGSPolicyTunable":
+        """This tunable with the normaliser of a checkpointed run."""
+        return BGSPolicyTunable(self.arch, nz.from_arrays(arrays), self.theta0, self.name)
+
     @staticmethod
     def restore(arch: PolicyArch, arrays: dict[str, np.ndarray], theta0: np.ndarray, name: str = "bgs") -> "BGSPolicyTunable":
         """The tunable of a checkpointed run (normaliser from the tuner's state arrays)."""
         return BGSPolicyTunable(arch, nz.from_arrays(arrays), theta0, name)
+
+
+def policy_from_checkpoint(controller: Any, prefix: str = "tune.tunable") -> BGSPolicyTunable:
+    """The tunable of a ``controller=bgs`` config's checkpoint: θ0 and the normaliser from the
+    file (fine-tuning through ``python -m harness.tune``, or the policy phase of a hybrid)."""
+    from controllers.bgs.controller import load_checkpoint, resolve_checkpoint
+
+    arch = controller.arch()
+    ck = load_checkpoint(resolve_checkpoint(controller.checkpoint))
+    if ck.arch != arch:
+        raise ValueError(f"{prefix}: the checkpoint's architecture {ck.arch} differs from the config's {arch}")
+    return BGSPolicyTunable(arch, ck.normaliser, ck.theta, controller.name)

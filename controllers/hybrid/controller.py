@@ -79,19 +79,23 @@ def should_switch(signals: SwitchSignals, rule: str, time_s: float, distance_m: 
     return {"time": near_t, "distance": near_d, "either": near_t or near_d, "both": near_t and near_d}[rule]
 
 
-def build_phase(node: dict, robot: Any, predictor: Any, where: str) -> Controller:
-    """A controller from its config node (``_target_`` + fields) through the plugin registry."""
+def phase_config(node: dict, where: str) -> tuple[plugins.Entry, Any]:
+    """The registry entry of a phase's config node (``_target_`` + fields) and its validated config."""
     values = dict(node)
     target = values.pop("_target_", None)
     entries = [e for e in plugins.discover().entries(plugins.CONTROLLER) if e.target == target]
     if not entries:
         known = [e.target for e in plugins.discover().entries(plugins.CONTROLLER)]
         raise ValueError(f"{where}._target_ must be a registered controller (one of {known}), got {target!r}")
-    entry = entries[0]
     try:
-        config = to_domain(entry.schema, values)
+        return entries[0], to_domain(entries[0].schema, values)
     except (ValueError, TypeError) as exc:
         raise ValueError(f"{where}: {exc}") from None
+
+
+def build_phase(node: dict, robot: Any, predictor: Any, where: str) -> Controller:
+    """A controller from its config node through the plugin registry."""
+    entry, config = phase_config(node, where)
     return entry.load()(config, robot=robot, predictor=predictor)
 
 

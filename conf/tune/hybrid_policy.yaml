@@ -1,0 +1,32 @@
+# @package _global_
+# Fine-tune the hybrid's policy phase where the hybrid uses it: after SQP hands over, for the
+# final approach and the cradle (BGS on the policy's 3,255 weights, from controller.checkpoint).
+# The best checkpoint (best.npz) is a controller.checkpoint for controller=hybrid.
+#   python -m harness.tune tune=hybrid_policy
+defaults:
+  - override /controller: hybrid
+
+controller:
+  switch_rule: time
+  switch_time_s: 0.05
+
+tune:
+  strategy: bgs
+  bgs:
+    sigma: 0.005          # the policy's own training scale (conf/train.yaml)
+    step_size: 0.001
+    num_directions: 8
+    top_k: 4
+    seed: 1
+  objective:
+    kind: reward
+  tunable:
+    _target_: controllers.hybrid.tunable.HybridPolicyTunable
+    policy_tunable:
+      _target_: controllers.bgs.tunable.policy_from_checkpoint
+  seed: 2000
+  iterations: 20
+  throws_per_candidate: 1   # CRN: both signs of a direction see the same throw
+  eval_every: 5
+  eval_trials: 50
+  n_workers: 2
