@@ -86,7 +86,8 @@ def close_worker() -> None:
 def rollouts(x: np.ndarray, throws: list) -> list[Rollout]:
     """One Rollout per throw for the candidate ``x`` (in a worker, or in-process)."""
     from harness.loop import run_episode
-    from harness.metrics import detect_catch, head_ball_distance
+    from harness.metrics import detect_catch
+    from harness.rewards import closest_distance
 
     spec: WorkerSpec = _W["spec"]
     out: list[Rollout] = []
@@ -101,10 +102,8 @@ def rollouts(x: np.ndarray, throws: list) -> list[Rollout]:
             if episode.error:
                 out.append(Rollout(math.nan, False, math.nan, episode.error[:300]))
                 continue
-            d = head_ball_distance(trace)
-            closest = float(np.nanmin(d)) if np.isfinite(d).any() else math.nan
             caught = bool(detect_catch(trace, source=spec.loop.catch_source).caught)
-            out.append(Rollout(float(spec.objective(trace, _W["robot"])), caught, closest))
+            out.append(Rollout(float(spec.objective(trace, _W["robot"])), caught, closest_distance(trace)))
         except Exception as exc:  # noqa: BLE001 - a crashed rollout is NaN (pruned), never fatal
             out.append(Rollout(math.nan, False, math.nan, f"{type(exc).__name__}: {exc}"[:300]))
     return out

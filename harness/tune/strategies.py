@@ -46,11 +46,7 @@ class Proposal:
 
     candidates: np.ndarray  # (m, d)
     groups: np.ndarray  # (m,) int: same group -> same throws under common random numbers
-    aux: Any = None  # strategy-private (BGS: the directions δ)
-
-    @property
-    def n_groups(self) -> int:
-        return int(self.groups.max()) + 1
+    aux: Any = None  # strategy-private (BGS: the directions δ; CMA-ES: its state after ask)
 
 
 class Strategy(Protocol):
