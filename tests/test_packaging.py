@@ -62,6 +62,7 @@ def test_console_script_runs_from_another_directory(tmp_path):
     assert "| all | 2 |" in res.stdout
     run_dirs = [p.parent for p in (tmp_path / "outputs").rglob("*.parquet")]
     assert run_dirs and all(tmp_path in d.parents for d in run_dirs)  # records under the caller's cwd
+    assert BANNER not in res.stdout + res.stderr
 
 
 def test_help_is_the_apps_own(tmp_path):
@@ -72,13 +73,17 @@ def test_help_is_the_apps_own(tmp_path):
     assert "== Configuration groups ==" in out and "controller:" in out and "hold" in out
     assert 'eval "$(agile-catch -sc install=bash)"' in out  # a literal $ survived the template
     assert "powered by Hydra" not in out
+    assert BANNER not in res.stdout + res.stderr
 
 
-def test_tab_completion_answers_group_options(tmp_path):
+def test_tab_completion_answers_options_and_keys(tmp_path):
     line = "agile-catch controller="
     res = run([script("agile-catch"), "-sc", "query=bash"], cwd=tmp_path, COMP_LINE=line, COMP_POINT=str(len(line)))
     assert res.returncode == 0, res.stderr
     assert {"controller=hold", "controller=sqp", "controller=bgs"} <= set(res.stdout.split())
+    line = "agile-catch tri"
+    keys = run([script("agile-catch"), "-sc", "query=bash"], cwd=tmp_path, COMP_LINE=line, COMP_POINT=str(len(line)))
+    assert "trials=" in keys.stdout.split()
     install = run([script("agile-catch"), "-sc", "install=bash"], cwd=tmp_path)
     assert "complete -o nospace -o default -F hydra_bash_completion agile-catch" in install.stdout
 

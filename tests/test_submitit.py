@@ -1,6 +1,7 @@
 """Sweeps through Hydra's submitit launcher (the `cluster` extra), end to end with submitit's
 local executor: the preset hydra/launcher=local (conf/hydra/launcher/local.yaml) has the job
-shape of hydra/launcher=slurm, each job its own process started by submitit."""
+shape of hydra/launcher=slurm, each job its own process started by submitit. Also one run
+split into shards over jobs (the records' shard merge, harness/records.py)."""
 
 import os
 import subprocess
@@ -9,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from hydra import compose, initialize_config_dir
 
 import hydra_plugins.hydra_submitit_launcher  # noqa: F401  (the `cluster` / `test` extra)
@@ -64,3 +66,18 @@ def test_sweep_through_the_submitit_local_launcher(tmp_path):
         assert rows["trial"].tolist() == expected["trial"].tolist()
         release = rows[["release_x", "release_y", "release_z", "release_vx", "release_vy", "release_vz"]]
         np.testing.assert_allclose(release.to_numpy(), np.stack(expected["release"]), rtol=0, atol=1e-12)
+
+
+@pytest.mark.slow  # ~20 s; the shard merge itself is tested in tests/test_harness_cli.py on every run
+def test_one_run_split_into_shards_across_submitit_jobs(tmp_path):
+    """One run of 6 trials as two shards (trials=3 with start_trial=0 and 3: neither is part of
+    a run's directory, so both jobs write the same run directory) in parallel submitit jobs:
+    merged, every trial once, each the throw of the run's ledger."""
+    sweep(tmp_path, "hydra/launcher=local", "thrower=mechanical", "trials=3", "start_trial=0,3")
+    got = collect(tmp_path)
+    assert not got.incomplete
+    assert list(_by_job(got.trials).values()) == [[0, 1, 2, 3, 4, 5]]  # one run, each trial once
+    assert got.table.loc[got.table["split"] == "all", "n"].tolist() == [6]
+    rows = got.trials.sort_values("trial")
+    release = rows[["release_x", "release_y", "release_z", "release_vx", "release_vy", "release_vz"]]
+    np.testing.assert_allclose(release.to_numpy(), np.stack(ledger("mechanical", 6)["release"]), rtol=0, atol=1e-12)
