@@ -68,7 +68,7 @@ def test_sweep_through_the_submitit_local_launcher(tmp_path):
         np.testing.assert_allclose(release.to_numpy(), np.stack(expected["release"]), rtol=0, atol=1e-12)
 
 
-@pytest.mark.slow  # ~20 s; the shard merge itself is tested in tests/test_harness_cli.py on every run
+@pytest.mark.slow  # ~20 s; shards of one run merging is tested in tests/test_run_concurrency.py on every run
 def test_one_run_split_into_shards_across_submitit_jobs(tmp_path):
     """One run of 6 trials as two shards (trials=3 with start_trial=0 and 3: neither is part of
     a run's directory, so both jobs write the same run directory) in parallel submitit jobs:
