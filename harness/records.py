@@ -18,8 +18,10 @@ Everything that is not a table starts with ``_`` or ``.``, which ``pyarrow.datas
 skip, so ``pyarrow.dataset.dataset(run_dir)`` (and a sweep directory with
 ``partitioning="hive"``) reads exactly the trials, each once.
 
-Writing is O(1) per trial: a journal line (fsync) and, every ``batch_trials`` trials or
-``batch_s`` seconds, one Parquet part of the new rows. Each Parquet file records, in its schema
+Writing is O(1) per trial: a journal line, handed to the OS before the next trial starts (a
+killed process loses nothing), fsynced as a group commit at most ``fsync_s`` (1 s) apart and
+before every table that refers to it (a power cut loses at most that last second); and, every
+``batch_trials`` trials or ``batch_s`` seconds, one Parquet part of the new rows. Each Parquet file records, in its schema
 metadata, which byte range of which journal file it holds (``COVERS_KEY``), so a reader adds
 exactly the journal lines no table holds yet (:func:`load_trials`): a run that was killed, is
 still going, or lost its tables reads complete from its journal.
@@ -36,7 +38,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import difflib
 import json
 import math
 import os
@@ -56,6 +57,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from filelock import FileLock, Timeout
 
@@ -148,7 +150,7 @@ class TrialRecord:
     planner_latency_ms_max: float = float("nan")
 
     def to_row(self) -> dict:
-        return dataclasses.asdict(self)
+        return {name: getattr(self, name) for name in COLUMNS}  # scalars: no deep copy needed
 
 
 COLUMNS = [f.name for f in dataclasses.fields(TrialRecord)]
@@ -240,11 +242,6 @@ def atomic_write_text(path: Path, text: str) -> None:
             f.write(text.encode())
 
 
-def atomic_write_parquet(path: Path, df: pd.DataFrame) -> None:
-    with atomic_path(path) as tmp:
-        df.to_parquet(tmp, index=False)
-
-
 def remove_leftovers(run_dir: Path) -> list[Path]:
     """Delete the temporary files of interrupted atomic writes (``.<name>.*.tmp*``) in a run
     directory and its subdirectories. Only safe while no other writer is alive."""
@@ -282,7 +279,7 @@ def open_npz(path: Path, what: str, remedy: str) -> Iterator[Any]:
         except DamagedFile:
             raise
         except (zipfile.BadZipFile, zlib.error, EOFError, KeyError) as exc:
-            detail = f"member {exc} missing" if isinstance(exc, KeyError) else type(exc).__name__
+            detail = f"missing member: {exc.args[0] if exc.args else exc}" if isinstance(exc, KeyError) else type(exc).__name__
             raise DamagedFile(f"{path}: damaged {what} ({detail}); {remedy}") from None
 
 
@@ -396,6 +393,16 @@ def _covers(path: Path) -> dict[str, tuple[int, int]] | None:
     return {k: (int(a), int(b)) for k, (a, b) in json.loads(meta[COVERS_KEY]).items()}
 
 
+def _read_table(path: Path) -> pa.Table:
+    """A Parquet table in the current schema (columns added since filled with their defaults)."""
+    table = pq.read_table(path)
+    if table.schema.remove_metadata().equals(SCHEMA):
+        versions = pc.unique(table.column("schema_version")).to_pylist()
+        if all(v == SCHEMA_VERSION for v in versions):
+            return table.replace_schema_metadata(None)
+    return pa.Table.from_pandas(_conform(table.to_pandas(), path), schema=SCHEMA, preserve_index=False)
+
+
 def _coverage(parts: list[_Part]) -> dict[str, int] | None:
     """Journal file -> end of the bytes the tables hold, or None when that is not a clean
     prefix of every file (a table without coverage, a gap, an overlap)."""
@@ -491,10 +498,7 @@ def _load(run_dir: Path, live: set[str]) -> TrialTable:
     if not parts and not journal and not legacy:
         raise NoRecords(f"no trial records ({TRIALS_FILE} or {JOURNAL_DIR}/) in {run_dir}")
     problems: list[str] = []
-    tables = []
-    for part in parts:
-        tables.append(pa.Table.from_pandas(_conform(pq.read_table(part.path).to_pandas(), part.path),
-                                           schema=SCHEMA, preserve_index=False))
+    tables = [_read_table(part.path) for part in parts]
     # which journal bytes the tables hold; anything unexplained -> reconcile by trial number
     ends = None if legacy else _coverage(parts)
     exact = ends is not None
@@ -594,11 +598,12 @@ class RunRecords:
 
     def __init__(self, run_dir: Path, config_hash: str, *, trials: range | None = None,
                  identity: dict | None = None, batch_trials: int = 1000, batch_s: float = 60.0,
-                 fsync: bool = True, lock_timeout_s: float = 60.0):
+                 fsync_s: float | None = 1.0, lock_timeout_s: float = 60.0):
         self.run_dir = Path(run_dir)
         self.config_hash = config_hash
         self.trials = trials
-        self.batch_trials, self.batch_s, self.fsync = batch_trials, batch_s, fsync
+        self.batch_trials, self.batch_s, self.fsync_s = batch_trials, batch_s, fsync_s
+        self._last_fsync = 0.0
         self.problems: list[str] = []
         self._closed = True
         self._writer_lock: FileLock | None = None
@@ -621,22 +626,11 @@ class RunRecords:
             self._writer_lock = FileLock(self._locks / f"{self.writer}.lock", timeout=0)
             self._writer_lock.acquire()
             self._closed = False
-            atomic_write_text(self._locks / f"{self.writer}.json", json.dumps({
-                "pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                "start": None if trials is None else trials.start, "stop": None if trials is None else trials.stop,
-            }))
-            if not others:  # nobody else writes: tidy what killed writers left
-                remove_leftovers(self.run_dir)
-                self._migrate_legacy()
-                self._compact(set())
-            if not (self.run_dir / JOB_FILE).exists():
-                atomic_write_text(self.run_dir / JOB_FILE, json.dumps(
-                    {**(identity or {}), "config_hash": config_hash, "schema_version": SCHEMA_VERSION},
-                    indent=1, sort_keys=True, default=str))
             try:
-                table = load_trials(self.run_dir, live={f"{w['writer']}.jsonl" for w in others})
-            except NoRecords:
-                table = TrialTable(_frame([]), 0, ())
+                table = self._start(others, identity)
+            except BaseException:
+                self._release()
+                raise
         self.problems += table.problems
         self._done = table.trials
         self._journal_path = self.run_dir / JOURNAL_DIR / f"{self.writer}.jsonl"
@@ -646,6 +640,29 @@ class RunRecords:
         self._written = 0  # bytes of my journal written
         self._parts = 0
         self._last_flush = time.monotonic()
+
+    def _start(self, others: list[dict], identity: dict | None) -> TrialTable:
+        """Register this writer, tidy up after dead ones, read what the run holds (run lock held)."""
+        trials = self.trials
+        atomic_write_text(self._locks / f"{self.writer}.json", json.dumps({
+            "pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
+            "start": None if trials is None else trials.start, "stop": None if trials is None else trials.stop,
+        }))
+        try:
+            if not others:  # nobody else writes: tidy what killed writers left
+                remove_leftovers(self.run_dir)
+                self._migrate_legacy()
+                self._compact(set())
+            table = load_trials(self.run_dir, live={f"{w['writer']}.jsonl" for w in others})
+        except NoRecords:
+            table = TrialTable(_frame([]), 0, ())
+        except ValueError as exc:  # a table of another schema version
+            raise RunRefused(f"{exc}; use a new output directory for this run") from None
+        if not (self.run_dir / JOB_FILE).exists():
+            atomic_write_text(self.run_dir / JOB_FILE, json.dumps(
+                {**(identity or {}), "config_hash": self.config_hash, "schema_version": SCHEMA_VERSION},
+                indent=1, sort_keys=True, default=str))
+        return table
 
     # -- identity and other writers
 
@@ -696,7 +713,7 @@ class RunRecords:
         return set(self._done)
 
     def add(self, record: TrialRecord, trace: EpisodeTrace | None = None) -> None:
-        """Durably append one finished trial (journal line, fsynced; Parquet in batches)."""
+        """Durably append one finished trial (journal line, group-committed; Parquet in batches)."""
         if self._closed:
             raise RuntimeError(f"records of {self.run_dir} are closed")
         if record.trial in self._done:
@@ -711,9 +728,11 @@ class RunRecords:
             self._journal_path.parent.mkdir(exist_ok=True)
             self._journal = open(self._journal_path, "ab")
         self._journal.write(line)
-        self._journal.flush()
-        if self.fsync:
-            os.fsync(self._journal.fileno())
+        self._journal.flush()  # in the OS from here: a killed process loses nothing
+        now = time.monotonic()
+        if self.fsync_s is not None and now - self._last_fsync >= self.fsync_s:
+            os.fsync(self._journal.fileno())  # on disk: group commit, at most fsync_s behind
+            self._last_fsync = now
         self._written += len(line)
         self._done.add(record.trial)
         self._pending.append(coerce_row(row))
@@ -725,6 +744,8 @@ class RunRecords:
         self._last_flush = time.monotonic()
         if not self._pending:
             return
+        if self._journal is not None:  # the journal is on disk before any table refers to it
+            os.fsync(self._journal.fileno())
         table = _to_arrow(self._pending).replace_schema_metadata(
             {COVERS_KEY: json.dumps({self._journal_path.name: [self._flushed, self._written]})})
         with atomic_path(self.run_dir / f"part-{self.writer}-{self._parts:05d}.parquet") as tmp:
@@ -757,6 +778,7 @@ class RunRecords:
             return None
         self.flush()
         if self._journal is not None:
+            os.fsync(self._journal.fileno())
             self._journal.close()
             self._journal = None
         table = None
@@ -858,7 +880,7 @@ class RunRecords:
             if any(p.covers is None for p in parts):
                 self.problems.append(f"{self.run_dir}: a table not written by this version was rebuilt from the journal")
             parts, ends = [], {}
-        tables = [pq.read_table(p.path) for p in parts]
+        tables = [_read_table(p.path) for p in parts]
         covers = {name: (0, end) for name, end in ends.items()}
         rows: list[dict] = []
         for name, path in sorted(journal.items()):
@@ -871,7 +893,7 @@ class RunRecords:
             return  # nothing new, or already compact
         if rows:
             tables.append(_to_arrow(rows))
-        merged = pa.concat_tables([t.select(COLUMNS).cast(SCHEMA) for t in tables])
+        merged = pa.concat_tables(tables)
         merged = merged.sort_by("trial").replace_schema_metadata(
             {COVERS_KEY: json.dumps({k: list(v) for k, v in covers.items()})})
         with atomic_path(self.run_dir / TRIALS_FILE) as tmp:

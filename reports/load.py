@@ -28,7 +28,7 @@ Labels (the columns the report groups by, added to the records)
     ``job``         the job's path relative to the given directory (the directory's own name
                     for a single run), prefixed by the directory's name when several are merged;
                     ``_job_dir`` is the job's absolute path (trajectories are at
-                    ``_job_dir/trajectories/NNNNN.npz``).
+                    ``_job_dir/_trajectories/NNNNN.npz``, older runs ``trajectories/``).
 
 Duplicates: when merged directories hold the same trial (backend, controller, condition, seed,
 trial) twice, the first directory's row is kept and the drop is listed as a problem.

@@ -4,12 +4,10 @@ points of the writer."""
 
 import dataclasses
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np

@@ -5,7 +5,6 @@ clean interrupt, and a joblib sweep whose parent is killed (its workers stop; th
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
