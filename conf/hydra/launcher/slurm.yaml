@@ -8,11 +8,11 @@
 defaults:
   - submitit_slurm
 
-timeout_min: 60           # per job; a paper cell (200 sqp throws) takes ~1-2 min of one core plus ~10 s start-up
+timeout_min: 60           # per job; a paper cell (200 throws) needs ~0.3-1 min of one core plus ~5 s start-up
 cpus_per_task: 1          # trials are sequential; PyBullet, CasADi and the policy use one core each
 tasks_per_node: 1
 nodes: 1
-mem_gb: 4                 # measured peak of a job is ~1 GB (JAX + CasADi + PyBullet)
+mem_gb: 2                 # measured peak RSS of a job: 0.38 GB (sqp), 0.46 GB (bgs), 5 trials, /usr/bin/time
 array_parallelism: 256    # jobs of the array running at once
 # Re-submitting a job that hit its time limit resumes it (finished trials are read back,
 # never rerun), so a few requeues on timeout are safe.
