@@ -40,7 +40,7 @@ def test_weights_are_not_part_of_the_compiled_definition(robot):
 
 
 def test_one_compiled_solver_serves_every_candidate(robot, tmp_path, monkeypatch):
-    base = SQPConfig(cache_dir=str(tmp_path))
+    base = SQPConfig(cache_dir=str(tmp_path), latency_mode="modelled")  # no wall-time cap on a loaded machine
     tunable = SQPTunable(base, params=("w_p", "w_v", "lam", "v_c", "command_lead_s", "cradle_k_v"))
     factory = tunable.bind(robot, Predictor("ballistic"))
     ctrl = factory.ctrl
@@ -110,7 +110,7 @@ def test_contextual_sqp_retunes_once_per_throw_before_the_first_plan(robot):
     from controllers.sqp.contextual import ContextPolicy, ContextualSQPTunable
     from harness.protocols import BallEstimate, Observation
 
-    base = SQPConfig()
+    base = SQPConfig(latency_mode="modelled")
     tunable = ContextualSQPTunable(base, params=("w_p", "lam", "cradle_t_s"))
     theta0 = tunable.space().init
     start = ContextPolicy(theta0, tunable.box()).values(np.array([0.3, -0.5, 1.0, 0.2]))

@@ -7,6 +7,8 @@ defaults:
   - override /controller: hybrid
 
 controller:
+  intercept:
+    latency_mode: modelled  # SQP's solves charged modelled_solve_s: rollouts replay bit for bit
   switch_rule: time
   switch_time_s: 0.05
 

@@ -6,6 +6,8 @@ defaults:
   - override /controller: hybrid
 
 controller:
+  intercept:
+    latency_mode: modelled  # SQP's solves charged modelled_solve_s: rollouts replay bit for bit
   switch_rule: either
 
 tune:

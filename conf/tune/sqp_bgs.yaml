@@ -5,6 +5,9 @@
 defaults:
   - override /controller: sqp
 
+controller:
+  latency_mode: modelled   # every solve charged modelled_solve_s: rollouts replay bit for bit
+
 tune:
   strategy: bgs
   bgs:

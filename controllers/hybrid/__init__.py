@@ -32,7 +32,7 @@ class HybridConfig:
     policy: Any = field(default_factory=lambda: {"_target_": "controllers.bgs.BGSController",
                                                  "checkpoint": DEFAULT_CHECKPOINT})  # needs take_over()
     switch_rule: str = "time"  # "time" | "distance" | "either" | "both"
-    switch_time_s: float = 0.15  # s, switch once the predicted closest approach is this close
+    switch_time_s: float = 0.05  # s, switch once the predicted closest approach is this close (docs/tuning.md)
     switch_distance_m: float = 0.5  # m, ... or the ball this close to the head
     require_plan: bool = True  # switch only after the intercept phase adopted a plan
     min_measurements: int = 5  # ball measurements before the signals count
