@@ -115,3 +115,21 @@ def test_bad_tune_values_fail_before_any_rollout():
                             ("tune.cma.popsize=1", "tune.cma.popsize")):
         with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
             tune_config(composed("tune=sqp_cma", override).tune)
+
+
+def test_committed_tuned_files_apply_to_harness_runs():
+    """conf/tune/tuned/*.yaml are `# @package controller` options: `+tune/tuned=<name>` sets the
+    tuned fields (and a distinct controller name) on a harness run."""
+    import yaml
+
+    from harness.config import register, validate
+
+    register()
+    for name, controller in (("sqp_cma", "sqp"), ("sqp_bgs", "sqp"), ("hybrid_switch", "hybrid")):
+        values = yaml.safe_load((ROOT / "conf" / "tune" / "tuned" / f"{name}.yaml").read_text())
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            cfg = compose(config_name="config", overrides=[f"controller={controller}", f"+tune/tuned={name}"])
+        run = validate(cfg)
+        assert run.controller.name == values.pop("name") and run.controller.name.endswith("_tuned")
+        for key, value in values.items():
+            assert getattr(run.controller, key) == value, (name, key)

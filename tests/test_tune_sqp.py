@@ -140,3 +140,27 @@ def test_contextual_sqp_retunes_once_per_throw_before_the_first_plan(robot):
     ctrl.reset(obs(0.0, 0))  # the next throw starts from the base config
     assert ctrl.chosen == {} and ctrl.inner.config == base and ctrl.inner.planner.problem.weights.w_p == base.w_p
     factory.close()
+
+
+def test_controller_sqp_contextual_loads_the_committed_policy(robot):
+    from hydra import compose, initialize_config_dir
+
+    from controllers.sqp.contextual import ContextualSQPController, load_context_policy
+    from harness.config import register, validate
+    from harness.run import build_controller
+
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    register()
+    with initialize_config_dir(config_dir=str(root / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["controller=sqp_contextual"])
+    run = validate(cfg)
+    ctrl = build_controller(run, robot, Predictor("ballistic"))
+    try:
+        assert isinstance(ctrl, ContextualSQPController) and ctrl.name == "sqp_contextual"
+        policy, _ = load_context_policy(run.controller.checkpoint)
+        assert ctrl.policy.space.names == policy.space.names == ("w_p", "w_v", "lam", "v_c", "cradle_t_s")
+        assert np.array_equal(ctrl.policy.theta, policy.theta)
+    finally:
+        ctrl.close()
+    with pytest.raises(ValueError, match=r"controller\.checkpoint"):
+        load_context_policy(root / "conf" / "tune" / "sqp_cma.yaml")
