@@ -53,7 +53,8 @@ WEIGHTS = CostWeights.NAMES
 def retune(ctrl: SQPController, cfg: SQPConfig) -> None:
     """Move ``ctrl`` to the validated ``cfg`` that differs from its own only in tunable fields:
     new cost weights go into the NLP parameters (no rebuild), timing and cradle gains into the
-    controller's config and cradle. Call between trials (before ``reset``)."""
+    controller's config and cradle. Call between trials (before ``reset``), or within one before
+    its first plan request (contextual SQP)."""
     changed = {f.name for f in dataclasses.fields(cfg) if getattr(cfg, f.name) != getattr(ctrl.config, f.name)}
     fixed = changed - set(BOUNDS)
     if fixed:
