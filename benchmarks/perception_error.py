@@ -3,13 +3,17 @@
     python benchmarks/perception_error.py [--out FILE] [--n-throws N] [--seed S] [--sweep]
 
 For ``n_throws`` seeded throws around the paper's mechanical thrower (parameters.md), the true
-flight is integrated with :func:`harness.ball.integrate` (drag + Magnus, random spin), fed to
+flight of the world's ball (C_D and lift scale drawn per throw by
+:func:`harness.ball.draw_trial_ball`; the filter and predictor know only the nominal ball) is
+integrated with :func:`harness.ball.integrate` (drag + Magnus, random spin), fed to
 :class:`sim.stereo.StereoPerception` frame by frame (default config: noise, dropouts,
 outliers, latency; the last ``OCCLUSION_S`` before the catch occluded), and the estimate
 available at ``t_c - delta`` is propagated with :class:`harness.ball.Predictor` to ``t_c``, the
 time the true ball crosses x = ``CATCH_X``. The error is |p_hat(t_c) - p(t_c)|. Two pipelines
 see identical measurements (same seeds): drag filter + drag predictor, and ballistic filter +
-ballistic predictor (the paper's Newtonian predictor). ``--sweep`` adds a process-noise sweep
+ballistic predictor (the paper's Newtonian predictor); a third, ``drag_noisy_rig``, is the drag
+pipeline with the rig twice as noisy as the filter's own noise model assumes (sim_shifted's
+``noise_scale``). ``--sweep`` adds a process-noise sweep
 (the basis of ``PerceptionConfig.process_accel_sigma``'s default).
 
 Writes JSON (default ``benchmarks/results/perception_error.json``) and prints the table.
@@ -31,7 +35,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from harness.ball import LACROSSE, BallParams, Predictor, integrate  # noqa: E402
+from harness.ball import LACROSSE, BallParams, Predictor, draw_trial_ball, integrate  # noqa: E402
 from harness.estimation import Fusion  # noqa: E402
 from sim.stereo import PerceptionConfig, StereoPerception  # noqa: E402
 
@@ -129,17 +133,23 @@ def catch_point_errors(
     pipelines: dict[str, tuple[PerceptionConfig, Predictor]],
     ball: BallParams = LACROSSE,
     deltas: tuple[float, ...] = DELTAS,
+    gated: dict[str, list[float]] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Errors (n_throws, len(deltas)) in m per pipeline; NaN where there was no estimate."""
+    """Errors (n_throws, len(deltas)) in m per pipeline; NaN where there was no estimate.
+    ``gated``: if given, per pipeline the fraction of measured frames the gate rejected, per throw."""
     root = np.random.SeedSequence(seed)
     throw_seeds = root.spawn(n_throws)
     errs = {name: np.full((n_throws, len(deltas)), np.nan) for name in pipelines}
     for n, ss in enumerate(throw_seeds):
-        throw_ss, percep_ss = ss.spawn(2)
-        truth = true_flight(sample_throw(np.random.default_rng(throw_ss)), ball)
+        throw_ss, percep_ss, aero_ss = ss.spawn(3)  # the first two as before the aero draw existed
+        world = draw_trial_ball(ball, np.random.default_rng(aero_ss))
+        truth = true_flight(sample_throw(np.random.default_rng(throw_ss)), world)
         queries = [truth.t_c - d for d in deltas]
         for name, (cfg, pred) in pipelines.items():
-            ests, _ = run_track(cfg, ball, truth, np.random.default_rng(percep_ss), queries)
+            ests, per = run_track(cfg, ball, truth, np.random.default_rng(percep_ss), queries)
+            if gated is not None:
+                st = per.stats()
+                gated.setdefault(name, []).append(st.gated / max(1, st.frames - st.occluded - st.dropped))
             for k, q in enumerate(queries):
                 e = ests[q]
                 if e is None:
@@ -235,9 +245,11 @@ def main(argv: list[str] | None = None) -> dict:
     pipelines = {
         "drag": (drag_cfg, Predictor("drag", LACROSSE)),
         "ballistic": (ball_cfg, Predictor("ballistic", LACROSSE)),
+        "drag_noisy_rig": (dataclasses.replace(drag_cfg, noise_scale=2.0), Predictor("drag", LACROSSE)),
     }
     t0 = time.perf_counter()
-    errs = catch_point_errors(args.n_throws, args.seed, pipelines)
+    gated: dict[str, list[float]] = {}
+    errs = catch_point_errors(args.n_throws, args.seed, pipelines, gated=gated)
     result = {
         "description": "catch-point error |p_hat(t_c) - p(t_c)| of the estimate available at "
         "t_c - delta propagated by the predictor; t_c: true crossing of x = %.2f m; last %.0f ms "
@@ -245,7 +257,8 @@ def main(argv: list[str] | None = None) -> dict:
         "n_throws": args.n_throws,
         "seed": args.seed,
         "config": dataclasses.asdict(base),
-        "ball": dataclasses.asdict(LACROSSE),
+        "ball": dataclasses.asdict(LACROSSE),  # nominal (filter, predictor); the world's: drawn from its variation
+        "gated_fraction_mean": {name: float(np.mean(g)) for name, g in gated.items()},
         "pipelines": {name: summarise(e) for name, e in errs.items()},
         "ratio_drag_over_ballistic_mean": [
             float(np.nanmean(errs["drag"][:, k]) / np.nanmean(errs["ballistic"][:, k]))

@@ -11,8 +11,9 @@ Spin is assumed constant over a < 1.5 s flight (its decay time is several second
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,8 +21,30 @@ GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s^2
 
 
 @dataclass(frozen=True)
+class AeroVariation:
+    """Ball-to-ball and throw-to-throw spread of the aerodynamics the *world's* ball gets
+    (:func:`draw_trial_ball`); the estimator and predictor use the nominal values. Uniform draws.
+    Defaults: a lacrosse ball (parameters.md: C_D ~0.47-0.5; the C_L fit is a tennis-ball fit,
+    so its scale for a smooth rubber ball is an assumption: +-50 %)."""
+
+    drag_coefficient_min: float = 0.47
+    drag_coefficient_max: float = 0.50
+    lift_scale_min: float = 0.5
+    lift_scale_max: float = 1.5
+
+    def __post_init__(self) -> None:
+        for key, hi in (("drag_coefficient", 2.0), ("lift_scale", 5.0)):
+            lo_v, hi_v = getattr(self, f"{key}_min"), getattr(self, f"{key}_max")
+            if not (0.0 <= lo_v <= hi_v <= hi):
+                raise ValueError(
+                    f"ball.variation.{key}_min/max must satisfy 0 <= min <= max <= {hi}, got min={lo_v}, max={hi_v}"
+                )
+
+
+@dataclass(frozen=True)
 class BallParams:
-    """Physical ball. Defaults: a lacrosse ball (parameters.md)."""
+    """Physical ball: nominal catalogue values (what an estimator knows) and ``variation``, the
+    spread the world's ball is drawn from per trial. Defaults: a lacrosse ball (parameters.md)."""
 
     name: str = "lacrosse"
     mass_kg: float = 0.145
@@ -30,6 +53,7 @@ class BallParams:
     lift_scale: float = 1.0  # multiplies the C_L fit (0 disables Magnus)
     air_density: float = 1.2  # kg/m^3
     restitution: float = 0.80  # ball-floor coefficient of restitution
+    variation: AeroVariation = field(default_factory=AeroVariation)
 
     def __post_init__(self) -> None:
         checks = {
@@ -56,8 +80,21 @@ class BallParams:
 
 LACROSSE = BallParams()
 TENNIS = BallParams(
-    name="tennis", mass_kg=0.058, radius_m=0.0335, drag_coefficient=0.507, restitution=0.75
+    name="tennis", mass_kg=0.058, radius_m=0.0335, drag_coefficient=0.507, restitution=0.75,
+    variation=AeroVariation(0.483, 0.531, 0.8, 1.2),  # C_D 0.507 +- 0.024; C_L fit +-20 % (assumption)
 )
+
+
+def draw_trial_ball(nominal: BallParams, rng: np.random.Generator) -> BallParams:
+    """The world's ball for one trial: C_D and the lift scale drawn uniformly from
+    ``nominal.variation`` (always two uniforms, in that order, so the stream stays aligned);
+    mass, radius and restitution stay nominal. The result carries a zero-width variation."""
+    var = nominal.variation
+    cd = float(rng.uniform(var.drag_coefficient_min, var.drag_coefficient_max))
+    lift = float(rng.uniform(var.lift_scale_min, var.lift_scale_max))
+    return dataclasses.replace(
+        nominal, drag_coefficient=cd, lift_scale=lift, variation=AeroVariation(cd, cd, lift, lift)
+    )
 
 
 def lift_coefficient(speed: np.ndarray, spin_rate: np.ndarray, params: BallParams) -> np.ndarray:

@@ -27,7 +27,11 @@ the ball estimate theta_o (:class:`harness.protocols.BallEstimate`) the controll
   measurements (the track was lost: bounce, catch, a wrong init). Out-of-order measurements: a
   measurement whose capture stamp is not newer than the last processed one is *dropped as stale*
   and counted (retrodiction is not worth it for one 8 ms frame); a source that delivers batches
-  should sort each batch by capture stamp. The estimate is stamped at the latest fused
+  should sort each batch by capture stamp. Measurement noise: a source reports ``R`` with each
+  measurement (a real tracker its own calibrated figure); for a stereo rig that reports none
+  (the simulated one) R comes from the estimator's own :class:`StereoNoiseModel`
+  (``FilterConfig.stereo_noise``), evaluated at the measured position -- never from the noise
+  a simulator draws. The estimate is stamped at the latest fused
   measurement's capture time; the controller's :class:`harness.ball.Predictor` propagates it.
 """
 
@@ -47,6 +51,7 @@ _G_Z = float(GRAVITY[2])  # the filter's gravity (z component of harness.ball.GR
 INIT_COV_INFLATION = 4.0  # variance inflation of the least-squares initial covariance
 _R_FLOOR_M2 = 1e-10  # (10 um)^2: keeps S invertible when a source reports R = 0
 _EYE6 = np.eye(6)
+_EYE3 = np.eye(3)
 FILTER_MODELS = ("drag", "ballistic")
 
 
@@ -195,6 +200,36 @@ def _inv3(a: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class StereoNoiseModel:
+    """The estimator's own model of a stereo tracker's position error -- its nominal
+    calibration, not the noise a simulator draws. First-order triangulation error at depth
+    ``Z = (z - origin) . axis``: ``sigma_depth = depth_sigma_m (Z / Z_ref)^2`` along the viewing
+    ray, ``sigma_lateral = lateral_sigma_m (Z / Z_ref)`` across the optical axis, so
+    ``R = (sigma_depth / Z)^2 r r^T + sigma_lateral^2 (I - a a^T)`` with ``r = z - origin``.
+    Defaults: parameters.md (f 1250 px, 1 m baseline, 0.5 px: 6.4 / 1.6 mm at 4 m)."""
+
+    depth_sigma_m: float = 0.0064  # m, depth sigma at reference_depth_m
+    lateral_sigma_m: float = 0.0016  # m, lateral sigma at reference_depth_m
+    reference_depth_m: float = 4.0  # m
+
+    def __post_init__(self) -> None:
+        for key in ("depth_sigma_m", "lateral_sigma_m", "reference_depth_m"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0.0 < v <= 100.0):
+                raise ValueError(f"filter {key} must be a number in (0, 100] m, got {v!r}")
+
+    def covariance(self, z: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        """(3, 3) R (m^2) of a measurement at world point ``z`` (3,) from a rig at ``origin`` (3,)
+        with unit optical ``axis`` (3,); the depth is floored at 1 cm."""
+        r = np.asarray(z, dtype=float) - origin
+        depth = max(float(r @ axis), 0.01)
+        scale = depth / self.reference_depth_m
+        sig_depth = self.depth_sigma_m * scale * scale
+        sig_lat = self.lateral_sigma_m * scale
+        return np.outer(r, r) * (sig_depth / depth) ** 2 + sig_lat * sig_lat * (_EYE3 - np.outer(axis, axis))
+
+
+@dataclass(frozen=True)
 class FilterConfig:
     """The EKF's tuning (defaults: parameters.md's Perception section; the simulated rig's
     ``backend.perception.*`` keys take theirs from here)."""
@@ -204,6 +239,8 @@ class FilterConfig:
     gate_chi2: float = 16.27  # chi^2(3) 99.9 % quantile: Mahalanobis gate
     init_frames: int = 3  # measurements in the least-squares initialisation
     max_rejects: int = 5  # consecutive gated measurements before the track is re-initialised
+    # the measurement noise the filter assumes for a stereo source that reports no R of its own
+    stereo_noise: StereoNoiseModel = StereoNoiseModel()
 
     def __post_init__(self) -> None:
         if self.model not in FILTER_MODELS:

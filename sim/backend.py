@@ -5,7 +5,10 @@ Physics runs at ``physics_rate_hz`` (a whole multiple of the 75 Hz control rate)
 URDF's effort (torque) limits; between ticks the position target is extrapolated along the
 commanded velocity (first-order hold), as a (q, qd) command means. The ball feels gravity
 (PyBullet), and drag + Magnus from :func:`harness.ball.aero_force` applied every physics step
-with ``applyExternalForce`` (PyBullet's own damping is off). The pocket is ``net.model``
+with ``applyExternalForce`` (PyBullet's own damping is off), for the world's ball of the trial:
+C_D and lift scale drawn by :func:`harness.ball.draw_trial_ball` from the ball's ``variation``
+with the trial's own random stream (every controller meets the same ball), times
+``drag_scale``; perception's filter and the predictor know only the nominal ball. The pocket is ``net.model``
 (:mod:`sim.net`): ``rigid``, a rigid bucket whose restitution is sampled per trial from
 ``[pocket_restitution_min, pocket_restitution_max]`` with the trial's own random stream, so
 every controller faces the same world; or ``mesh``, a compliant mesh (forces computed by
@@ -32,7 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from harness.ball import GRAVITY, BallParams, aero_force_point
+from harness.ball import GRAVITY, BallParams, aero_force_point, draw_trial_ball
 from harness.clock import SimulatedClock
 from harness.protocols import (
     CONTROL_PERIOD_S,
@@ -45,7 +48,7 @@ from harness.protocols import (
 )
 from harness.robot import load_robot
 from harness.throws import trial_rng
-from sim.stereo import PerceptionConfig, StereoPerception
+from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
 from sim.servo import ActuatorConfig, Servo, ServoLimits
@@ -54,6 +57,8 @@ STREAM_WORLD = 101  # trial_rng stream ids of the simulator's own randomness
 STREAM_PERCEPTION = 102
 STREAM_JOINT_SENSOR = 103
 STREAM_PROXIMITY = 104
+STREAM_BALL_AERO = 105
+OCCLUSION_GATE_M = 0.5  # m, ball-to-head distance under which the pocket mesh is ray-tested
 
 
 @dataclass(frozen=True)
@@ -129,7 +134,8 @@ class PyBulletBackend:
         cfg = cfg or SimConfig()
         self.cfg = cfg
         self.name = cfg.name
-        self.ball_params = ball or BallParams()
+        self.ball_params = ball or BallParams()  # nominal: what perception and the predictor know
+        self.world_ball = self.ball_params  # this trial's drawn aerodynamics (reset draws it)
         self.robot = robot or load_robot()
         self.physics_rate_hz = cfg.physics_rate_hz
         self.dt = 1.0 / cfg.physics_rate_hz
@@ -224,6 +230,8 @@ class PyBulletBackend:
         lo, hi = self.cfg.pocket_restitution_min, self.cfg.pocket_restitution_max
         self.pocket_restitution = float(world_rng.uniform(lo, hi))
         self._build_world(self.pocket_restitution)
+        self.world_ball = draw_trial_ball(
+            self.ball_params, trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_BALL_AERO))
         c = self.client
         q0 = self.robot.home if q0 is None else np.asarray(q0, dtype=float)
         for j, qj in zip(self._joints, q0):
@@ -287,10 +295,13 @@ class PyBulletBackend:
 
     def diagnostics(self) -> dict:
         """Per-trial facts for the record's ``extra`` column: perception counters, pocket
-        restitution drawn for this trial, and the timing applied (``timing``: actuator, joint
+        restitution and the ball's aerodynamics (``ball_aero``: C_D and lift scale drawn for
+        this trial, the backend's drag_scale on top) drawn for this trial, and the timing applied (``timing``: actuator, joint
         feedback, proximity sensor, perception latency)."""
         rigid = not self.pocket.mesh  # the drawn bucket restitution means nothing to the mesh
-        return {"pocket_restitution": self.pocket_restitution if rigid else None,
+        aero = {"drag_coefficient": self.world_ball.drag_coefficient, "lift_scale": self.world_ball.lift_scale,
+                "drag_scale": self.cfg.drag_scale}
+        return {"pocket_restitution": self.pocket_restitution if rigid else None, "ball_aero": aero,
                 "perception": dataclasses.asdict(self.perception.stats()),
                 "timing": self._timing_facts(), "net": self.pocket.diagnostics()}
 
@@ -356,7 +367,7 @@ class PyBulletBackend:
         else:
             self._drive_joints()
         v, w = p.getBaseVelocity(self._ball_id, physicsClientId=c)
-        fx, fy, fz = aero_force_point(v, w, self.ball_params)
+        fx, fy, fz = aero_force_point(v, w, self.world_ball)
         k = self.cfg.drag_scale
         pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
         p.applyExternalForce(self._ball_id, -1, (k * fx, k * fy, k * fz), pos, p.WORLD_FRAME, physicsClientId=c)
@@ -431,13 +442,31 @@ class PyBulletBackend:
             self.perception.capture(tf, pf, vel, self._occluded(pf))
 
     def _occluded(self, ball_pos: np.ndarray) -> bool:
-        """True when a ray from either camera to the ball hits the robot first."""
+        """True when a ray from either camera to the ball is blocked by the robot: PyBullet ray
+        casts against its collision shapes (arm, the lacrosse frame, and with ``net.model=rigid``
+        the bucket) and, with the mesh pocket, which is no collision shape, the mesh itself
+        (:func:`sim.stereo.pocket_blocks_ray`, only with the ball within ``OCCLUSION_GATE_M``
+        of the head). With the mesh the head link's bucket is no physical surface: a ray that
+        hits it is continued past it."""
+        c, robot, end = self.client, self._robot_id, ball_pos.tolist()
         starts = self._cams.tolist()
-        ends = [ball_pos.tolist()] * len(starts)
-        for hit in p.rayTestBatch(starts, ends, physicsClientId=self.client):
-            if hit[0] == self._robot_id:
-                return True
-        return False
+        for start, hit in zip(starts, p.rayTestBatch(starts, [end] * len(starts), physicsClientId=c)):
+            for _ in range(8):  # a ray crosses at most a few of the bucket's boxes
+                if hit[0] != robot:
+                    break
+                if not (self.pocket.mesh and hit[1] == self._head):
+                    return True
+                past = [h + 1e-5 * (e - s) for h, s, e in zip(hit[3], start, end)]
+                hit = p.rayTestBatch([past], [end], physicsClientId=c)[0]
+        if not self.pocket.mesh:
+            return False
+        head_pos, head_rot = self.robot.fk(self._joint_state()[0])
+        rel = ball_pos - head_pos
+        if float(rel @ rel) > OCCLUSION_GATE_M**2:
+            return False
+        ball_local = rel @ head_rot  # head_rot's columns are the head axes
+        return any(pocket_blocks_ray((cam - head_pos) @ head_rot, ball_local, self.pocket.geom, self.cfg.net)
+                   for cam in self._cams)
 
     def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint state now: the servo's (the arm follows it exactly), else PyBullet's."""

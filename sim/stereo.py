@@ -14,9 +14,12 @@ framework's (:class:`harness.estimation.BallKalmanFilter`, through
 
   and the noise is ``L xi`` with ``xi ~ N(0, I3)`` and columns of ``L``: ``(r / Z) sigma_depth``
   (along the ray r = p - rig, unit forward component), ``e_left sigma_lateral``,
-  ``e_up sigma_lateral``. ``R = L L^T`` is exactly the covariance of the injected noise (the
-  filter is told the truth about its sensor; dropouts and outliers are not in R). The same
-  disparity sigma is used for the image-plane centroid noise, as in parameters.md.
+  ``e_up sigma_lateral``. ``L L^T`` is the covariance of the injected noise: the *world's*
+  rig (``disparity_sigma_px`` x ``noise_scale``). The filter is not told it: each measurement
+  carries the R of the estimator's own nominal error model
+  (:class:`harness.estimation.StereoNoiseModel`, the ``filter_*_sigma_m`` keys) at the measured
+  position, with the rig's calibrated pose (``rig_*``, taken as exact). The same disparity
+  sigma is used for the image-plane centroid noise, as in parameters.md.
   Dropouts and outliers are *not* the camera's business: :class:`StereoPerception` injects them.
 
 * :class:`StereoPerception` -- the per-trial stateful shell the simulator backend drives: it
@@ -46,11 +49,13 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from harness.ball import BallParams
-from harness.estimation import FILTER_MODELS, BallKalmanFilter, FilterConfig, Measurement
+from harness.estimation import FILTER_MODELS, BallKalmanFilter, FilterConfig, Measurement, StereoNoiseModel
 from harness.protocols import BallEstimate
+from sim.net import NetConfig, PocketGeometry, rest_surface
 
 _MIN_DEPTH_M = 0.1  # a ball nearer than this to the rig plane (or behind it) is out of view
 _FILTER = FilterConfig()  # the estimator's defaults (one source)
+_NOISE = _FILTER.stereo_noise
 
 
 @dataclass(frozen=True)
@@ -64,7 +69,7 @@ class PerceptionConfig:
     random_phase: bool = False  # True: the frame grid has a per-trial random phase w.r.t. release
     focal_px: float = 1250.0  # parameters.md
     baseline_m: float = 1.0  # parameters.md
-    disparity_sigma_px: float = 0.5  # parameters.md (also used as the centroid noise)
+    disparity_sigma_px: float = 0.5  # the world's rig: parameters.md (also the centroid noise)
     rig_x: float = -1.2  # m, stereo rig centre behind the robot (assumption: then the head and
     rig_y: float = 0.0  # m   arm occlude the last ~50-150 ms before the catch, parameters.md)
     rig_z: float = 1.9  # m   and above it (shoulder ~1.04 m), looking along +x at the thrower
@@ -72,13 +77,17 @@ class PerceptionConfig:
     dropout_prob: float = 0.02  # per frame, detector misses the ball (assumption)
     outlier_prob: float = 0.01  # per frame, detector locks onto something else (assumption)
     outlier_sigma_m: float = 0.2  # std of an outlier's offset from the ball (assumption)
-    noise_scale: float = 1.0  # multiplies all noise (0: exact measurements, still latency/dropouts)
+    noise_scale: float = 1.0  # multiplies the world's noise (0: exact measurements; the filter's R is unchanged)
     # the EKF (harness.estimation.FilterConfig: defaults and meaning)
     process_accel_sigma: float = _FILTER.process_accel_sigma  # m/s^2
     gate_chi2: float = _FILTER.gate_chi2
     filter_model: str = _FILTER.model  # "drag" | "ballistic"
     init_frames: int = _FILTER.init_frames
     max_rejects: int = _FILTER.max_rejects
+    # the estimator's own stereo error model (harness.estimation.StereoNoiseModel), not the rig's
+    filter_depth_sigma_m: float = _NOISE.depth_sigma_m  # m at filter_reference_depth_m
+    filter_lateral_sigma_m: float = _NOISE.lateral_sigma_m  # m at filter_reference_depth_m
+    filter_reference_depth_m: float = _NOISE.reference_depth_m  # m
 
     def __post_init__(self) -> None:
         self.validate()
@@ -105,6 +114,9 @@ class PerceptionConfig:
             "gate_chi2": (0.0, 1e12, True),
             "init_frames": (2, 50, False),
             "max_rejects": (1, 100_000, False),
+            "filter_depth_sigma_m": (0.0, 100.0, True),
+            "filter_lateral_sigma_m": (0.0, 100.0, True),
+            "filter_reference_depth_m": (0.0, 100.0, True),
         }
         for f in fields(self):
             value = getattr(self, f.name)
@@ -135,7 +147,9 @@ class PerceptionConfig:
 
     def make_filter(self, ball: BallParams) -> BallKalmanFilter:
         """The framework EKF with this rig's filter settings (frame period = 1 / rate_hz)."""
-        filt = FilterConfig(self.filter_model, self.process_accel_sigma, self.gate_chi2, self.init_frames, self.max_rejects)
+        noise = StereoNoiseModel(self.filter_depth_sigma_m, self.filter_lateral_sigma_m, self.filter_reference_depth_m)
+        filt = FilterConfig(self.filter_model, self.process_accel_sigma, self.gate_chi2, self.init_frames,
+                            self.max_rejects, noise)
         return BallKalmanFilter(ball, filt, 1.0 / self.rate_hz)
 
 
@@ -211,13 +225,52 @@ class StereoCamera:
         return lmat @ lmat.T
 
     def measure(self, p_true: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Noisy triangulated position (3,) and its covariance R (3, 3). Draws 3 normals.
+        """Noisy triangulated position (3,) and the true covariance (3, 3) of its noise (the
+        world's; the filter gets its own model's R). Draws 3 normals.
 
         Dropouts, outliers and occlusion are handled by :class:`StereoPerception`, not here.
         """
         xi = rng.standard_normal(3)
         lmat = self.noise_factor(p_true)
         return np.asarray(p_true, dtype=float) + lmat @ xi, lmat @ lmat.T
+
+
+# --------------------------------------------------------------------------------------------
+# Occlusion by the pocket mesh (no collision shape, so no PyBullet ray cast sees it)
+# --------------------------------------------------------------------------------------------
+
+_POCKET_RAY_SAMPLES = 16  # samples of a sight line inside the pocket's bounding box (<= 2 cm apart)
+
+
+def pocket_blocks_ray(start: np.ndarray, end: np.ndarray, geom: PocketGeometry, net: NetConfig) -> bool:
+    """True when the sight line ``start`` -> ``end`` (head frame, m: a camera and the ball
+    centre) crosses the pocket mesh's rest surface inside the frame opening
+    (:func:`sim.net.rest_surface`). E.g. a camera behind the head looking at a ball in front of
+    it through the pocket. The segment is clipped to the pocket's bounding box (opening x
+    depth), sampled there, and a sign change of ``y - y_rest`` between two samples inside the
+    opening counts as a crossing. The surface is the rest shape: a ball sunk into the mesh by
+    more than its radius reads as behind it (rare: ~26 mm at 5.5 m/s, radius 32 mm)."""
+    s = np.asarray(start, dtype=float)
+    d = np.asarray(end, dtype=float) - s
+    t0, t1 = 0.0, 1.0
+    for k, lo, hi in ((0, geom.x_min, geom.x_max), (1, 0.0, geom.depth_m), (2, geom.z_min, geom.z_max)):
+        if abs(d[k]) < 1e-12:
+            if not lo <= s[k] <= hi:
+                return False
+            continue
+        a, b = (lo - s[k]) / d[k], (hi - s[k]) / d[k]
+        t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
+        if t0 >= t1:
+            return False
+    prev = None
+    for t in np.linspace(t0, t1, _POCKET_RAY_SAMPLES):
+        x, y, z = (s + t * d).tolist()
+        surf = rest_surface(x, z, geom, net)
+        side = None if surf is None else y < surf.y
+        if side is not None and prev is not None and side != prev:
+            return True
+        prev = side
+    return False
 
 
 # --------------------------------------------------------------------------------------------
@@ -255,6 +308,7 @@ class StereoPerception:
         self.ball = ball
         self.camera = StereoCamera.from_config(cfg)
         self.filter = cfg.make_filter(ball)
+        self._noise_model = self.filter.config.stereo_noise
         self.reset(np.random.default_rng(0))
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -307,7 +361,7 @@ class StereoPerception:
             self.rng.standard_normal(3)
             self.out_of_view += 1
             return
-        z, r = self.camera.measure(p_true, self.rng)
+        z, _ = self.camera.measure(p_true, self.rng)  # the world's noise; its covariance stays here
         if u[0] < cfg.dropout_prob:
             self.dropped += 1
             return
@@ -316,6 +370,7 @@ class StereoPerception:
             z = z + (cfg.outlier_sigma_m * cfg.noise_scale) * xi_out
             self.outliers_injected += 1
             self._outlier_stamps.add(float(t))
+        r = self._noise_model.covariance(z, self.camera.position, self.camera.axis)  # the filter's own R
         avail = float(t) + cfg.latency_s + cfg.latency_jitter_s * float(u[2])
         heapq.heappush(self._pending, (avail, self._seq, Measurement(float(t), z, r)))
         self._seq += 1

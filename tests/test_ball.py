@@ -287,3 +287,25 @@ def test_acceleration_is_gravity_plus_force_over_mass():
     np.testing.assert_allclose(a, GRAVITY + aero_force(v, BACKSPIN_10HZ, TENNIS) / TENNIS.mass_kg)
     off = replace(TENNIS, drag_coefficient=0.0, lift_scale=0.0)
     np.testing.assert_array_equal(acceleration(v, BACKSPIN_10HZ, off), GRAVITY)
+
+
+def test_trial_ball_draws_replay_differ_and_stay_in_the_spread():
+    """draw_trial_ball: the same stream gives the same ball, other streams other balls, every draw
+    inside the catalogue spread; mass, radius and restitution stay nominal."""
+    from harness.ball import AeroVariation, draw_trial_ball
+
+    a = draw_trial_ball(LACROSSE, np.random.default_rng(5))
+    assert a == draw_trial_ball(LACROSSE, np.random.default_rng(5))
+    draws = [draw_trial_ball(LACROSSE, np.random.default_rng(s)) for s in range(50)]
+    cds = np.array([d.drag_coefficient for d in draws])
+    lifts = np.array([d.lift_scale for d in draws])
+    var = LACROSSE.variation
+    assert var.drag_coefficient_min <= cds.min() and cds.max() <= var.drag_coefficient_max
+    assert var.lift_scale_min <= lifts.min() and lifts.max() <= var.lift_scale_max
+    assert np.ptp(cds) > 0.5 * (var.drag_coefficient_max - var.drag_coefficient_min)
+    assert len(set(cds.tolist())) == 50
+    assert all((d.mass_kg, d.radius_m, d.restitution) == (0.145, 0.0318, 0.80) for d in draws)
+    fixed = replace(LACROSSE, variation=AeroVariation(0.48, 0.48, 1.0, 1.0))
+    assert draw_trial_ball(fixed, np.random.default_rng(1)).drag_coefficient == 0.48
+    with pytest.raises(ValueError, match="ball.variation.drag_coefficient_min/max"):
+        AeroVariation(drag_coefficient_min=0.6, drag_coefficient_max=0.5)

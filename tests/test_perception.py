@@ -437,3 +437,145 @@ def test_rig_filter_settings_come_from_the_estimator_defaults():
         filt.model, filt.process_accel_sigma, filt.gate_chi2, filt.init_frames, filt.max_rejects)
     f = PerceptionConfig(max_rejects=7, rate_hz=250.0).make_filter(LACROSSE)
     assert f.max_rejects == 7 and f.max_dt == pytest.approx(1 / 250.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Honest sensing (issue 9): the estimator's own noise model and ball, occlusion by the pocket
+# --------------------------------------------------------------------------------------------
+
+
+def _first_measurement(cfg: PerceptionConfig, point: np.ndarray, seed: int = 3) -> Measurement:
+    per = StereoPerception(cfg, LACROSSE)
+    per.reset(np.random.default_rng(seed))
+    per.capture(0.1, point, np.zeros(3), occluded=False)
+    return per._pending[0][2]
+
+
+def test_filter_r_is_its_own_model_not_the_simulators_noise():
+    """Changing the simulated rig's noise (noise_scale, disparity sigma) moves the measurement
+    but not the R the filter is given; the filter's own sigma keys do change it, and at 4 m its
+    model is parameters.md's 6.4 mm depth / 1.6 mm lateral."""
+    base = dataclasses.replace(PerceptionConfig(), dropout_prob=0.0, outlier_prob=0.0)
+    cam = StereoCamera.from_config(base)
+    point = cam.position + 4.0 * cam.axis + np.array([0.0, 0.2, 0.0])
+    m1 = _first_measurement(base, point)
+    m3 = _first_measurement(dataclasses.replace(base, noise_scale=3.0, disparity_sigma_px=1.0), point)
+    assert np.linalg.norm(m3.z - point) > 3.0 * np.linalg.norm(m1.z - point)  # same draw, 6x the noise
+    model = FilterConfig().stereo_noise
+    for m in (m1, m3):  # the filter's model at the measured point, whatever noise the rig has
+        np.testing.assert_allclose(m.R, model.covariance(m.z, cam.position, cam.axis), rtol=1e-12)
+    true_r3 = StereoCamera.from_config(dataclasses.replace(base, noise_scale=3.0, disparity_sigma_px=1.0)).covariance(point)
+    assert np.trace(true_r3) > 30.0 * np.trace(m1.R)  # the rig's true covariance: 36 x
+    assert np.trace(m3.R) == pytest.approx(np.trace(m1.R), rel=0.1)  # what the filter is told: ~1 x
+    sig = np.sqrt(np.linalg.eigvalsh(model.covariance(cam.position + 4.0 * cam.axis, cam.position, cam.axis)))
+    np.testing.assert_allclose(sig, [0.0016, 0.0016, 0.0064], rtol=1e-9)
+    m_own = _first_measurement(dataclasses.replace(base, filter_depth_sigma_m=0.0128), point)
+    assert np.max(np.linalg.eigvalsh(m_own.R)) == pytest.approx(4.0 * np.max(np.linalg.eigvalsh(m1.R)), rel=0.02)
+    with pytest.raises(ValueError, match="perception.filter_lateral_sigma_m"):
+        PerceptionConfig(filter_lateral_sigma_m=0.0)
+
+
+def test_estimator_tracks_a_varied_ball_with_a_noisier_rig_than_it_assumes():
+    """The world's ball drawn from its aerodynamic spread (C_D, lift scale), the rig 1.5 x as
+    noisy as the filter's model, 30 % more aerodynamic force (sim_shifted's drag_scale folded
+    into C_D): the nominal drag filter + drag predictor still put the catch point within 20 mm
+    0.3 s before the catch (mean over the throws within 12 mm)."""
+    from harness.ball import draw_trial_ball
+
+    cfg = PerceptionConfig(noise_scale=1.5)
+    pred = Predictor("drag", LACROSSE)
+    errors = []
+    for k in range(6):
+        world = draw_trial_ball(LACROSSE, np.random.default_rng(100 + k))
+        if k >= 4:  # sim_shifted-like: 1.3 x the aerodynamic force
+            world = dataclasses.replace(world, drag_coefficient=1.3 * world.drag_coefficient)
+        t = np.arange(1, int(1.1 * RATE) + 1) * DT
+        p, v = integrate(P0, V0 + [0.0, 0.1 * k, 0.0], SPIN, t, world, max_dt=DT / 2)
+        i = int(np.argmax(p[:, 0] < CATCH_X))
+        per = StereoPerception(cfg, LACROSSE)
+        per.reset(np.random.default_rng(k))
+        t_query = t[i] - 0.3
+        for j in range(i):
+            if t[j] <= t_query:
+                per.capture(t[j], p[j], v[j], occluded=False)
+        est = per.estimate(t_query + 0.02)
+        assert per.filter.k == pytest.approx(LACROSSE.drag_k)  # the nominal ball, not the world's
+        p_hat, _ = pred.predict(est.position, est.velocity, est.stamp, np.array([t[i]]))
+        errors.append(float(np.linalg.norm(p_hat[0] - p[i])))
+    assert max(errors) < 0.020, errors
+    assert np.mean(errors) < 0.012, errors
+
+
+@pytest.fixture(scope="module")
+def pocket():
+    from harness.robot import load_robot
+    from sim.net import NetConfig, load_pocket_geometry
+
+    robot = load_robot()
+    return load_pocket_geometry(robot.urdf_path, robot.yaml_path), NetConfig(model="mesh")
+
+
+def test_pocket_mesh_blocks_sight_lines_through_it(pocket):
+    """Head frame (y into the pocket): a camera behind the head does not see a ball in front of
+    the mouth, nor one lying in the pocket; a camera in front sees the ball in the pocket; a
+    sight line beside the head or short of the pocket is not blocked."""
+    from sim.stereo import pocket_blocks_ray
+
+    geom, net = pocket
+    behind, front = np.array([0.0, 1.5, 0.3]), np.array([0.0, -1.5, 0.3])
+    assert pocket_blocks_ray(behind, np.array([0.0, -0.15, 0.0]), geom, net)
+    assert pocket_blocks_ray(behind, np.array([0.02, 0.03, -0.01]), geom, net)
+    assert not pocket_blocks_ray(front, np.array([0.02, 0.03, -0.01]), geom, net)
+    assert not pocket_blocks_ray(behind, np.array([0.6, -0.15, 0.0]), geom, net)  # passes beside the head
+    assert not pocket_blocks_ray(np.array([0.0, 0.5, 0.0]), np.array([0.0, 0.2, 0.0]), geom, net)  # never reaches it
+
+
+def test_backend_occlusion_by_the_pocket_near_the_head(pocket):
+    """In the sim backend (mesh pocket, home pose: the pocket faces the thrower, the rig is behind
+    the robot) a ball 15 cm in front of the mouth is occluded, by the mesh; one mid-flight is not."""
+    from harness.protocols import ThrowSpec
+    from sim.backend import PyBulletBackend, SimConfig
+    from sim.stereo import pocket_blocks_ray
+
+    geom, net = pocket
+    backend = PyBulletBackend(SimConfig(net=net))
+    try:
+        backend.reset(ThrowSpec(0, "occlusion", 0, (0.0, 0.0, -5.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
+                                True, 0.1, 0.2, (0.0, 0.0, 0.0), "left"))
+        hp, rot = backend.robot.fk(backend.robot.home)
+        ball = hp - 0.15 * rot[:, 1]
+        assert all(pocket_blocks_ray((c - hp) @ rot, (ball - hp) @ rot, geom, net) for c in backend._cams)
+        assert backend._occluded(ball)
+        assert not backend._occluded(np.array([2.0, 0.0, 1.5]))
+    finally:
+        backend.close()
+
+
+def test_world_ball_is_drawn_per_trial_and_recorded_and_the_filter_keeps_the_nominal():
+    """The sim backend's world ball: drawn from the trial's own stream (a replay of the trial,
+    from another start pose as another controller would have it, meets the same ball; another
+    trial another), applied to the aerodynamic force, recorded in diagnostics (the record's
+    extra) with the backend's drag_scale; the perception filter keeps the nominal drag constant."""
+    from harness.protocols import ThrowSpec
+    from sim.backend import PyBulletBackend, SimConfig
+
+    def spec(trial):
+        return ThrowSpec(7, "aero", trial, (0.0, 0.0, -5.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
+                         True, 0.1, 0.2, (0.0, 0.0, 0.0), "left")
+
+    backend = PyBulletBackend(SimConfig(drag_scale=1.3))
+    try:
+        backend.reset(spec(0))
+        first = backend.diagnostics()["ball_aero"]
+        backend.reset(spec(1))
+        other = backend.diagnostics()["ball_aero"]
+        backend.reset(spec(0), q0=backend.robot.home + 0.05)
+        again = backend.diagnostics()["ball_aero"]
+        assert first == again and first != other
+        assert first["drag_scale"] == 1.3
+        var = LACROSSE.variation
+        assert var.drag_coefficient_min <= first["drag_coefficient"] <= var.drag_coefficient_max
+        assert backend.world_ball.drag_coefficient == first["drag_coefficient"]
+        assert backend.perception.filter.k == pytest.approx(LACROSSE.drag_k)
+    finally:
+        backend.close()
