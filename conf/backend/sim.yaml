@@ -18,6 +18,11 @@ solver_iterations: 30
 drag_scale: 1.0
 perception:
   perfect: false            # true: the estimate is the ground truth (debugging)
+  # The world's rig draws its noise from disparity_sigma_px x noise_scale (sim/stereo.py); the
+  # filter is told only its own error model (parameters.md: 6.4 / 1.6 mm at 4 m, range-scaled).
+  filter_depth_sigma_m: 0.0064
+  filter_lateral_sigma_m: 0.0016
+  filter_reference_depth_m: 4.0
 actuator:
   # The arm's drives (sim/servo.py). pd: PyBullet position motors with the gains above (their
   # stiffness grows with physics_rate_hz); servo: an industrial servo under EGM, step-independent

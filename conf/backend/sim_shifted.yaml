@@ -21,7 +21,10 @@ solver_iterations: 30
 drag_scale: 1.3             # 30 % more aerodynamic force than the nominal lacrosse ball
 perception:
   perfect: false
-  noise_scale: 2.0          # twice the stereo noise
+  noise_scale: 2.0          # twice the stereo noise of the world's rig ...
+  filter_depth_sigma_m: 0.0064    # ... while the filter keeps the nominal model (it is not told)
+  filter_lateral_sigma_m: 0.0016
+  filter_reference_depth_m: 4.0
   latency_s: 0.012          # 12 ms capture -> estimate (sim: 6 ms)
   latency_jitter_s: 0.003
   dropout_prob: 0.05
