@@ -28,7 +28,7 @@ actuator:
   # stiffness grows with physics_rate_hz); servo: an industrial servo under EGM, step-independent
   # (reference -> dead time -> critically damped loop -> limits -> joints written kinematically;
   # pd_delay_s, position_gain, velocity_gain, torque_scale then have no effect).
-  model: pd                 # pd | servo (the lead flips the default)
+  model: servo                 # pd (legacy PyBullet motors) | servo
   dead_time_s: 0.040        # assumption: low end of the 40-80 ms EGM users report end to end
   bandwidth_hz: 10.0        # assumption: industrial position loops 5-20 Hz (EGM's filter: 20 Hz)
   velocity_feedforward: 1.0 # EGM speed reference used in full
@@ -38,7 +38,7 @@ actuator:
   contact_mass_scale: 100.0 # link masses in PyBullet x this: impacts meet a near-rigid geared arm
 joint_sensor:
   # Joint feedback (sim/sensors.py). ideal: exact state at the tick; encoder: EGM feedback.
-  model: ideal              # ideal | encoder (the lead flips the default)
+  model: encoder              # ideal (exact state) | encoder
   period_s: 0.004           # EGM feedback cycle (250 Hz)
   latency_s: 0.005          # assumption: the paper's ~5 ms vision/joint data processing
   position_sigma: 1.0e-05   # rad | m, assumption (encoder-level)
@@ -46,7 +46,7 @@ joint_sensor:
   random_phase: true        # the robot's feedback clock runs free of the release
 proximity:
   # The pocket's proximity sensor (sim/sensors.py; volume: robot.yaml proximity_sensor_volume).
-  model: truth              # truth (ground-truth pocket flag) | sensor (the lead flips the default)
+  model: sensor              # truth (ground-truth pocket flag) | sensor
   rate_hz: 500.0            # assumption
   latency_s: 0.004          # assumption: switch response + IO transport
   false_negative_prob: 0.001  # per sample with the ball in view, assumption ("reliably detects")
@@ -55,13 +55,14 @@ net:
   # mesh: a compliant mesh on the rigid frame (harness/assets/robot.urdf link lacrosse_frame;
   # opening, tie line and 65 mm rest depth from robot.urdf/robot.yaml). No published figure for
   # a mesh pocket's response exists (parameters.md): every mesh value below is an ASSUMPTION,
-  # chosen before any catch rate was measured; benchmarks/net_response.py measures what they give
-  # (static head, centre: restitution 0.49 / 0.38 / 0.30 / 0.26 at 1 / 3 / 5.5 / 8 m/s).
-  model: rigid                    # rigid | mesh (the lead flips the default)
+  # chosen before any catch rate was measured (hunt_crossley excepted: see its line);
+  # benchmarks/net_response.py measures what they give
+  # (static head, centre; re-measure after a change).
+  model: mesh                    # rigid (legacy dead bucket) | mesh
   stiffness_n_per_m: 2000.0       # at the pocket centre: a 5.5 m/s ball sinks ~26 mm ("a stroke of a few cm", parameters.md)
   stiffening_per_m2: 625.0        # k delta (1 + s delta^2): stiffness doubles at 40 mm as the strings straighten
   damping_n_s_per_m: 3.0          # linear normal damping (zeta 0.09 at the centre): the low-speed limit of restitution
-  hunt_crossley_n_s_per_m2: 1000.0  # lam delta rate: a dead nylon pocket, ~0.3 restitution at 5.5 m/s (static head)
+  hunt_crossley_n_s_per_m2: 3000.0  # lam delta rate. Calibrated, not documented: the a-priori 1000 (static-head e 0.30 at 5.5 m/s) let the paper's SQP catch 0/40 mechanical throws, against its 80-85 % on a real head; 3000 is the one value for every condition (catch-rate curve: docs/report)
   edge_stiffness_max_ratio: 20.0  # cap of the string-tension stiffness rise toward the tie line
   friction: 0.6                   # rubber ball on nylon mesh (assumption; rubber on textiles ~0.5-0.8)
   slip_damping_n_s_per_m: 30.0    # regularisation of sticking: slip time constant ~1.4 ms (numerical)

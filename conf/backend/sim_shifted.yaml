@@ -29,7 +29,7 @@ perception:
   latency_jitter_s: 0.003
   dropout_prob: 0.05
 actuator:                   # sim/servo.py; every value an assumption, see sim.yaml
-  model: pd                 # pd | servo (the lead flips the default)
+  model: servo                 # pd (legacy PyBullet motors) | servo
   dead_time_s: 0.060        # the middle of the 40-80 ms EGM range (sim: 40 ms)
   bandwidth_hz: 8.0         # a slower loop than sim's 10 Hz
   velocity_feedforward: 1.0
@@ -38,14 +38,14 @@ actuator:                   # sim/servo.py; every value an assumption, see sim.y
   jerk_limit_scale: 1.0
   contact_mass_scale: 100.0
 joint_sensor:               # sim/sensors.py
-  model: ideal              # ideal | encoder (the lead flips the default)
+  model: encoder              # ideal (exact state) | encoder
   period_s: 0.004
   latency_s: 0.008          # later joint data than sim's 5 ms
   position_sigma: 2.0e-05   # twice sim's
   velocity_sigma: 2.0e-03
   random_phase: true
 proximity:                  # sim/sensors.py
-  model: truth              # truth | sensor (the lead flips the default)
+  model: sensor              # truth (ground-truth pocket flag) | sensor
   rate_hz: 500.0
   latency_s: 0.006          # sim: 4 ms
   false_negative_prob: 0.005  # a less reliable sensor than sim's 0.1 %
@@ -54,13 +54,13 @@ net:
   # mesh: a compliant mesh on the rigid frame (harness/assets/robot.urdf link lacrosse_frame;
   # opening, tie line and 65 mm rest depth from robot.urdf/robot.yaml). No published figure for
   # a mesh pocket's response exists (parameters.md): every mesh value below is an ASSUMPTION,
-  # chosen before any catch rate was measured.
+  # chosen before any catch rate was measured (hunt_crossley excepted: see its line).
   # Same material as sim.yaml until the calibration of issue 9 sets sim_shifted's own.
-  model: rigid                    # rigid | mesh (the lead flips the default)
+  model: mesh                    # rigid (legacy dead bucket) | mesh
   stiffness_n_per_m: 2000.0       # at the pocket centre: a 5.5 m/s ball sinks ~26 mm ("a stroke of a few cm", parameters.md)
   stiffening_per_m2: 625.0        # k delta (1 + s delta^2): stiffness doubles at 40 mm as the strings straighten
   damping_n_s_per_m: 3.0          # linear normal damping (zeta 0.09 at the centre): the low-speed limit of restitution
-  hunt_crossley_n_s_per_m2: 1000.0  # lam delta rate: a dead nylon pocket, ~0.3 restitution at 5.5 m/s (static head)
+  hunt_crossley_n_s_per_m2: 3000.0  # lam delta rate. Calibrated, not documented: the a-priori 1000 (static-head e 0.30 at 5.5 m/s) let the paper's SQP catch 0/40 mechanical throws, against its 80-85 % on a real head; 3000 is the one value for every condition (catch-rate curve: docs/report)
   edge_stiffness_max_ratio: 20.0  # cap of the string-tension stiffness rise toward the tie line
   friction: 0.6                   # rubber ball on nylon mesh (assumption; rubber on textiles ~0.5-0.8)
   slip_damping_n_s_per_m: 30.0    # regularisation of sticking: slip time constant ~1.4 ms (numerical)

@@ -51,7 +51,7 @@ class SQPConfig:
     # planner latency: "modelled" (every solve takes modelled_solve_s), "measured" (its wall
     # time), "paper" (drawn per solve from the paper's 43.0 +- 21.3 ms, truncated below at
     # paper_solve_min_s, from the trial's own stream so it replays)
-    latency_mode: str = "modelled"
+    latency_mode: str = "measured"
     modelled_solve_s: float = 0.005  # s charged to every solve in "modelled" mode
     plan_lookahead_s: float = 0.010  # s, "measured": a plan starts this far ahead; slower is late
     paper_solve_mean_s: float = 0.043046  # s, the paper's SQP solve time (Sec. 5), "paper" mode
