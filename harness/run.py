@@ -159,11 +159,6 @@ def run_job(run: RunConfig, run_dir: Path, *, identity: dict | None = None,
     run_dir = Path(run_dir)
     shard = range(run.start_trial, run.start_trial + run.trials)
     records = RunRecords(run_dir, run.config_hash, trials=shard, identity=identity, batch_trials=batch_trials)
-    for name, text in (hydra_files or {}).items():
-        atomic_write_text(run_dir / ".hydra" / name, text)
-    for problem in records.problems:
-        log.warning(problem)
-    records.mark("running")
     identity_ = RunIdentity(
         seed=run.seed, controller=run.controller.name, thrower=run.thrower.name,
         backend=run.backend.name, config_hash=run.config_hash, yaw_cmd_deg=float(run.thrower.yaw_deg),
@@ -172,6 +167,11 @@ def run_job(run: RunConfig, run_dir: Path, *, identity: dict | None = None,
     backend = controller = None
     try:
         with _stop_on_sigterm():
+            for name, text in (hydra_files or {}).items():
+                atomic_write_text(run_dir / ".hydra" / name, text)
+            for problem in records.problems:
+                log.warning(problem)
+            records.mark("running")
             robot = load_robot()
             ledger = make_ledger(run.thrower, run.seed, run.trials, robot.workspace(), run.ball, start=run.start_trial)
             done = records.done()

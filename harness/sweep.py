@@ -69,18 +69,6 @@ def find_jobs(sweep_dir: Path) -> list[Path]:
     return find_runs(sweep_dir)
 
 
-def job_overrides(job: Path) -> dict[str, str]:
-    """The overrides a job was run with: its ``_job.json``, else parsed from its path."""
-    with_identity = None
-    try:
-        with_identity = read_identity(job)
-    except ValueError:
-        pass
-    if with_identity and isinstance(with_identity.get("overrides"), dict):
-        return {str(k): str(v) for k, v in with_identity["overrides"].items()}
-    return parse_overrides(job)
-
-
 def read_job(job: Path, name: str | None = None) -> JobRecords:
     """Read one job; problems (refused or damaged records, a table rebuilt from the journal)
     are lines naming the job, never exceptions."""
@@ -88,6 +76,15 @@ def read_job(job: Path, name: str | None = None) -> JobRecords:
     name = name or str(job)
     status = read_status(job)
     problems: list[str] = []
+    try:
+        identity = read_identity(job)
+    except ValueError as exc:  # a damaged _job.json: the path still names the overrides
+        identity = None
+        problems.append(f"{name}: {exc}")
+    if identity and isinstance(identity.get("overrides"), dict):
+        overrides = {str(k): str(v) for k, v in identity["overrides"].items()}
+    else:  # older layout: the overrides are in the path
+        overrides = parse_overrides(job)
     table = None
     try:
         table = load_trials(job)
@@ -104,7 +101,7 @@ def read_job(job: Path, name: str | None = None) -> JobRecords:
                 f"{name}: {table.from_journal} trial(s) were not in its Parquet tables (missing or stale) "
                 "and were read from its journal; re-run the same command to rewrite the tables"
             )
-    return JobRecords(job, status, job_overrides(job), table, tuple(problems))
+    return JobRecords(job, status, overrides, table, tuple(problems))
 
 
 def collect(sweep_dir: Path) -> SweepResult:
@@ -205,7 +202,7 @@ def _condition(job: str, overrides: dict[str, str]) -> str:
 
 def _labelled(trials: pd.DataFrame, overrides: dict[str, dict[str, str]]) -> pd.DataFrame:
     df = trials.copy()
-    ovs = [overrides.get(job) if overrides.get(job) is not None else parse_overrides(job) for job in df["job"]]
+    ovs = [overrides[job] if job in overrides else parse_overrides(job) for job in df["job"]]
     df["controller"] = [controller_label(str(c), ov) for c, ov in zip(df["controller"], ovs)]
     df["condition"] = [_condition(job, ov) for job, ov in zip(df["job"], ovs)]
     return df
