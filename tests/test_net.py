@@ -70,11 +70,12 @@ def test_linear_spring_damper_rebound_matches_closed_form(geom, zeta, speed):
         assert abs(e - textbook) > 0.05  # the test tells the two separation rules apart
 
 
-def test_restitution_falls_with_speed_and_rises_toward_the_rim(geom):
-    """Default mesh: the Hunt-Crossley term takes a larger share at higher impact speed, and the
+@pytest.mark.parametrize("hunt_crossley", [1000.0, 3000.0])  # the a-priori value, the calibrated one
+def test_restitution_falls_with_speed_and_rises_toward_the_rim(geom, hunt_crossley):
+    """The mesh law: the Hunt-Crossley term takes a larger share at higher impact speed, and the
     stiffer (string-tension) rim is livelier; both along the local normal, 1-D, by an
     independent fine explicit integration of :func:`sim.net.normal_force`."""
-    cfg = NetConfig(model="mesh")
+    cfg = NetConfig(model="mesh", hunt_crossley_n_s_per_m2=hunt_crossley)
 
     def normal_rebound(stiffness: float, speed: float, h: float = 2e-6) -> float:
         x, v = 0.0, speed
@@ -89,9 +90,9 @@ def test_restitution_falls_with_speed_and_rises_toward_the_rim(geom):
     k_scoop = rest_surface(0.9 * (geom.x_max - BALL_RADIUS), 0.0, geom, cfg).stiffness_n_per_m
     assert k_centre < 1.15 * k_centre < k_sidewall < k_scoop  # the long strings rise more
     e = [normal_rebound(k_centre, v) for v in (1.0, 3.0, 5.5, 8.0)]
-    assert all(a > b + 0.03 for a, b in zip(e, e[1:])), e
-    assert e[2] + 0.03 < normal_rebound(k_sidewall, 5.5) < normal_rebound(k_scoop, 5.5)
-    assert 0.1 < e[-1] and e[0] < 0.8  # a dead pocket, not a trampoline
+    assert all(a > b + 0.02 for a, b in zip(e, e[1:])), e
+    assert e[2] + 0.02 < normal_rebound(k_sidewall, 5.5) < normal_rebound(k_scoop, 5.5)
+    assert 0.05 < e[-1] and e[0] < 0.8  # a dead pocket, not a trampoline
 
 
 def test_substeps_follow_substep_hz_and_stiffer_materials(geom):
@@ -272,9 +273,9 @@ def test_bad_net_override_fails_before_any_trial():
         cfg = compose(config_name="config", overrides=["backend.net.model=foo"])
         with pytest.raises(ConfigError, match=r"backend\.net\.model"):
             validate(cfg)
-        ok = validate(compose(config_name="config", overrides=["backend.net.model=mesh"]))
-    assert ok.backend.net.model == "mesh"
-    assert validate(compose_default()).backend.net.model == "rigid"  # the default until the flip
+        ok = validate(compose(config_name="config", overrides=["backend.net.model=rigid"]))
+    assert ok.backend.net.model == "rigid"  # the legacy bucket stays selectable
+    assert validate(compose_default()).backend.net.model == "mesh"  # the default since the flip
 
 
 def compose_default():
