@@ -1,6 +1,9 @@
 """Drop and throw tests of the lacrosse pocket (``backend.net.model=mesh``, :mod:`sim.net`).
 
-    python benchmarks/net_response.py [--out FILE] [--rate HZ] [--model mesh|rigid] [--actuator servo|pd]
+    python benchmarks/net_response.py [--out FILE] [--rate HZ] [--backend sim|sim_shifted]
+                                      [--model mesh|rigid] [--actuator servo|pd]
+
+The pocket's material is the one ``conf/backend/<backend>.yaml`` configures (``net.*``).
 
 A fixed head (the arm holds an IK pose: the servo actuator by default, near-rigid against the
 ball, so only the pocket answers; PyBullet at ``--rate``) meets a ball launched
@@ -37,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as p
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -47,6 +51,7 @@ from sim.backend import PyBulletBackend, SimConfig  # noqa: E402
 from sim.net import NetConfig  # noqa: E402
 
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "net_response.json"
+CONF = Path(__file__).resolve().parents[1] / "conf"
 SPEEDS = (1.0, 2.0, 3.0, 4.0, 5.5, 8.0)  # m/s at launch
 LAUNCH_GAP_M = 0.04  # the ball starts this far (along its path) before touching the rest surface
 SETTLE_S = 1.0
@@ -194,14 +199,21 @@ def cases(geom, radius: float) -> list[tuple[str, tuple[float, float], float]]:
     ]
 
 
-def convergence(model: str, actuator: str, speeds=(1.0, 3.0, 5.5, 8.0),
+def configured_net(backend: str = "sim", model: str | None = None) -> NetConfig:
+    """The pocket of ``conf/backend/<backend>.yaml`` (its ``net`` section), ``model`` overridden."""
+    with open(CONF / "backend" / f"{backend}.yaml") as f:
+        values = yaml.safe_load(f).get("net", {})
+    return NetConfig(**{**values, **({"model": model} if model else {})})
+
+
+def convergence(net: NetConfig, actuator: str, speeds=(1.0, 3.0, 5.5, 8.0),
                 rates=(600.0, 1200.0, 2400.0)) -> list[dict]:
     """The centre drop into the upward head at each physics rate."""
     robot = load_robot()
     q = head_pose(robot, "up")
     rows = []
     for rate in rates:
-        b = make_backend(rate, NetConfig(model=model), robot, actuator)
+        b = make_backend(rate, net, robot, actuator)
         for v in speeds:
             r = impact(b, q, v, duration_s=0.4)
             rows.append({"rate_hz": rate, "speed_mps": v, "e_normal": r.e_normal,
@@ -214,12 +226,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--rate", type=float, default=600.0)
+    ap.add_argument("--backend", default="sim", choices=("sim", "sim_shifted"))
     ap.add_argument("--model", default="mesh", choices=("mesh", "rigid"))
     ap.add_argument("--actuator", default="servo", choices=("servo", "pd"))
     args = ap.parse_args()
     t0 = time.perf_counter()
     robot = load_robot()
-    net = NetConfig(model=args.model)
+    net = configured_net(args.backend, args.model)
     backend = make_backend(args.rate, net, robot, args.actuator)
     rows = []
     for facing in ("up", "facing"):
@@ -230,10 +243,11 @@ def main() -> None:
                 rows.append({"facing": facing, "case": label, "offset_m": list(offset), "angle_deg": angle,
                              **dataclasses.asdict(r)})
     backend.close()
-    conv = convergence(args.model, args.actuator)
+    conv = convergence(net, args.actuator)
     out = {
         "benchmark": "net_response",
         "command": " ".join(["python benchmarks/net_response.py", *sys.argv[1:]]),
+        "backend": args.backend,
         "net": dataclasses.asdict(net),
         "physics_rate_hz": args.rate,
         "actuator": args.actuator,

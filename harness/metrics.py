@@ -38,8 +38,9 @@ HOLD_S = 0.25  # the paper's proximity-sensor hold time
 SETTLED_MPS = 0.3  # m/s, relative ball speed
 SETTLED_TICKS = 3  # consecutive ticks (27 ms at 75 Hz)
 # ... or, without ball velocity (hardware), this long in the pocket continuously: longer than
-# a rebound's stay in the sensor volume at impact speeds >= 2 m/s (benchmarks/net_response.py)
-HELD_S = 0.1
+# a rebound's stay in the sensor volume, <= 160 ms at 1-8 m/s into a still head
+# (benchmarks/net_response.py, in_volume_s, the calibrated pocket)
+HELD_S = 0.2
 
 
 @dataclass(frozen=True)

@@ -109,7 +109,7 @@ def test_substeps_follow_substep_hz_and_stiffer_materials(geom):
 
 def test_drop_converges_in_the_time_step(robot):
     """The same centre drop into a still, upward head at 600 / 1200 / 2400 Hz: the same rebound
-    (within 1 %) and the same deepest deflection (within 0.1 mm)."""
+    (restitution within 0.003) and the same deepest deflection (within 0.1 mm)."""
     q = head_pose(robot, "up")
     results = {}
     for rate in (600.0, 1200.0, 2400.0):
@@ -121,7 +121,7 @@ def test_drop_converges_in_the_time_step(robot):
         assert ref.first_touch == "net" and ref.max_deflection_m > 0.005
         for rate in (600.0, 1200.0):
             r = results[rate][i]
-            assert r.e_normal == pytest.approx(ref.e_normal, rel=0.01), (rate, r, ref)
+            assert r.e_normal == pytest.approx(ref.e_normal, abs=0.003), (rate, r, ref)
             assert r.max_deflection_m == pytest.approx(ref.max_deflection_m, abs=1e-4)
 
 

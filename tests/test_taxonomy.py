@@ -67,10 +67,10 @@ def test_caught_and_fault_outrank_the_taxonomy():
 
 def test_without_contact_flags_or_ball_truth():
     """Hardware: no contact flags (False) and no ball velocity: in-pocket time decides held
-    (HELD_S = 0.1 s, 9 samples at 75 Hz); no rim hit can be seen. Old traces: flags None."""
+    (HELD_S = 0.2 s, 16 samples at 75 Hz); no rim hit can be seen. Old traces: flags None."""
     assert failure_outcome(trace(hardware=True)) == Outcome.MISSED
-    hw_short = trace(in_pocket=[(20, 28)], hardware=True)  # 8 samples: 93 ms
-    hw_long = trace(in_pocket=[(20, 29)], hardware=True)  # 9 samples: 107 ms
+    hw_short = trace(in_pocket=[(20, 35)], hardware=True)  # 15 samples: 187 ms
+    hw_long = trace(in_pocket=[(20, 36)], hardware=True)  # 16 samples: 200 ms
     assert failure_outcome(hw_short) == Outcome.BOUNCE_OUT
     assert failure_outcome(hw_long) == Outcome.DROPPED
     old = dataclasses.replace(trace(in_pocket=[(20, 24)]), touched_frame=None, touched_net=None)
