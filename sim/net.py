@@ -2,7 +2,7 @@
 
 Two models, picked by ``backend.net.model``:
 
-* ``rigid`` (today's default, kept until the lead flips it): the URDF ``head`` link's dead
+* ``rigid`` (legacy, the world before issue 9): the URDF ``head`` link's dead
   bucket, a floor and four 72 mm walls, with the restitution drawn per trial. PyBullet does all
   of it; this module only reports which part the ball touched.
 * ``mesh``: the head link's bucket is switched off for the ball; the ball meets the rigid frame
@@ -86,11 +86,11 @@ class NetConfig:
     the robot's: ``harness/assets/robot.urdf`` frame link + ``robot.yaml`` ``pocket_mesh``).
     Sources and assumptions per value in ``conf/backend/sim.yaml``."""
 
-    model: str = "rigid"  # "rigid" (the dead bucket) | "mesh"
+    model: str = "mesh"  # "mesh" (default) | "rigid" (the legacy dead bucket)
     stiffness_n_per_m: float = 2000.0  # normal stiffness at the pocket centre
     stiffening_per_m2: float = 625.0  # s in k delta (1 + s delta^2): doubles at 40 mm
     damping_n_s_per_m: float = 3.0  # c, linear normal damping
-    hunt_crossley_n_s_per_m2: float = 1000.0  # lam, Hunt-Crossley-type damping lam delta rate
+    hunt_crossley_n_s_per_m2: float = 3000.0  # lam, Hunt-Crossley-type damping lam delta rate (calibrated: sim.yaml)
     edge_stiffness_max_ratio: float = 20.0  # cap of k / k_centre near the tie line
     friction: float = 0.6  # Coulomb coefficient ball rubber on nylon mesh
     slip_damping_n_s_per_m: float = 30.0  # viscous regularisation of sticking

@@ -51,7 +51,7 @@ def _check_ranges(prefix: str, obj, ranges: dict[str, tuple[float, float]]) -> N
 class JointSensorConfig:
     """Hydra schema ``backend.joint_sensor``."""
 
-    model: str = "ideal"  # "ideal" (exact, at the tick) | "encoder" (EGM feedback, below)
+    model: str = "encoder"  # "encoder" (EGM feedback, below; default) | "ideal" (exact, at the tick)
     period_s: float = 0.004  # s, feedback cycle (EGM 250 Hz)
     latency_s: float = 0.005  # s, sample -> controller (assumption: the paper's ~5 ms)
     position_sigma: float = 1e-5  # rad | m, per sample (assumption)
@@ -74,7 +74,7 @@ class JointSensorConfig:
 class ProximityConfig:
     """Hydra schema ``backend.proximity``."""
 
-    model: str = "truth"  # "truth" (ground-truth pocket flag) | "sensor" (below)
+    model: str = "sensor"  # "sensor" (below; default) | "truth" (ground-truth pocket flag)
     rate_hz: float = 500.0  # Hz, sample rate (assumption)
     latency_s: float = 0.004  # s, sample -> controller (assumption)
     false_negative_prob: float = 0.001  # per sample with the ball in the volume (assumption)

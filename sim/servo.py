@@ -63,7 +63,7 @@ class ActuatorConfig:
     physics step: stiffness changes with the rate); ``"servo"`` is this module's model.
     """
 
-    model: str = "pd"  # "pd" (PyBullet position motors) | "servo" (this module)
+    model: str = "servo"  # "servo" (this module, default) | "pd" (legacy PyBullet position motors)
     dead_time_s: float = 0.040  # s, command -> servo (assumption, see the module docstring)
     bandwidth_hz: float = 10.0  # Hz, w / 2 pi of the critically damped loop (assumption)
     velocity_feedforward: float = 1.0  # k_ff: 1 = EGM speed reference used in full, 0 = none

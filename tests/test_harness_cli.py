@@ -91,10 +91,11 @@ def sweep(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:
 
 
 def test_serial_and_joblib_sweeps_give_identical_records(tmp_path):
-    serial = sweep(tmp_path, "serial", "thrower=mechanical,slow")
+    modelled = "controller.latency_mode=modelled"  # SQP's default (measured) depends on the machine's load
+    serial = sweep(tmp_path, "serial", "thrower=mechanical,slow", modelled)
     parallel = sweep(tmp_path, "joblib", "thrower=mechanical,slow", "hydra/launcher=joblib",
-                     "hydra.launcher.n_jobs=2")
-    reordered = sweep(tmp_path, "reordered", "thrower=slow,mechanical")
+                     "hydra.launcher.n_jobs=2", modelled)
+    reordered = sweep(tmp_path, "reordered", "thrower=slow,mechanical", modelled)
     drop = TIMING
     pd.testing.assert_frame_equal(serial.drop(columns=drop), parallel.drop(columns=drop))
     pd.testing.assert_frame_equal(serial.drop(columns=drop), reordered.drop(columns=drop))

@@ -507,9 +507,10 @@ def test_defaults_have_one_source():
     undocumented = [f for f in fields if f not in text]
     assert not undocumented, undocumented
     cfg = SQPConfig()
+    assert cfg.latency_mode == "measured"  # the default: each solve pays its own wall time
     assert problem_spec(cfg) == ProblemSpec()
-    assert dataclasses.replace(solver_options(dataclasses.replace(cfg, latency_mode="measured")), max_wall_s=0.05) == SolverOptions()
-    assert solver_options(cfg).max_wall_s == math.inf  # modelled latency: no wall cap
+    assert dataclasses.replace(solver_options(cfg), max_wall_s=0.05) == SolverOptions()
+    assert solver_options(dataclasses.replace(cfg, latency_mode="modelled")).max_wall_s == math.inf  # no wall cap
     assert PlannerOptions().mode_offset_m == cfg.mode_offset_m
     assert cradle_params(cfg).t_s == cfg.cradle_t_s and cradle_params(cfg).v_c == cfg.v_c
     assert list(inspect.signature(SQPController.__init__).parameters) == ["self", "config", "robot", "predictor"]
@@ -546,7 +547,8 @@ def test_three_stage_first_plan_vs_ipopt(robot):
 
 
 def test_controller_with_drag_predictor(robot):
-    c = SQPController(SQPConfig(replan_period_s=0.04), robot=robot, predictor=Predictor("drag"))
+    # modelled planner latency: on a loaded test machine measured solves can all be late
+    c = SQPController(SQPConfig(replan_period_s=0.04, latency_mode="modelled"), robot=robot, predictor=Predictor("drag"))
     try:
         _run(c, *throw(0.0, 0.3), robot, t_end=1.0)
         st = c.stats()
