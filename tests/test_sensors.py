@@ -122,9 +122,11 @@ def test_backend_observation_carries_the_measured_joint_state_with_its_stamp():
         b.close()
 
 
-def test_default_sensors_are_the_ground_truth():
+def test_ideal_sensors_are_the_ground_truth_and_not_the_default():
+    assert SimConfig().joint_sensor.model == "encoder" and SimConfig().proximity.model == "sensor"
     th = [t for t in make_ledger(ThrowerConfig(), 7, 4, ROBOT.workspace(), LACROSSE) if t.reachable][0]
-    b = PyBulletBackend(SimConfig(perception=PerceptionConfig(perfect=True)), robot=ROBOT)
+    b = PyBulletBackend(SimConfig(perception=PerceptionConfig(perfect=True), joint_sensor=JointSensorConfig(model="ideal"),
+                                  proximity=ProximityConfig(model="truth")), robot=ROBOT)
     try:
         b.reset(th)
         obs = b.step(Command(q=ROBOT.home, qd=np.zeros(7)))

@@ -12,6 +12,7 @@ from harness.protocols import CONTROL_PERIOD_S, Command
 from harness.robot import load_robot
 from harness.throws import ThrowerConfig, make_ledger
 from sim.backend import PyBulletBackend, SimConfig
+from sim.sensors import JointSensorConfig
 from sim.servo import ActuatorConfig, Servo, ServoLimits
 from sim.stereo import PerceptionConfig
 
@@ -62,7 +63,7 @@ def test_ramp_is_followed_without_lag_with_velocity_feedforward_and_lags_2_over_
 
 def servo_backend(rate: float, **actuator) -> PyBulletBackend:
     cfg = SimConfig(physics_rate_hz=rate, actuator=servo_cfg(**actuator),
-                    perception=PerceptionConfig(perfect=True))
+                    joint_sensor=JointSensorConfig(model="ideal"), perception=PerceptionConfig(perfect=True))
     return PyBulletBackend(cfg, robot=ROBOT)
 
 
@@ -164,7 +165,8 @@ def test_same_joint_trajectory_at_600_1200_2400_hz_with_the_servo_not_with_pd():
         assert np.max(np.abs(runs[rate] - runs[600.0])) < 1e-9
     pd = {}
     for rate in (600.0, 2400.0):  # the artefact the servo removes: the PD arm depends on the rate
-        b = PyBulletBackend(SimConfig(physics_rate_hz=rate, perception=PerceptionConfig(perfect=True)), robot=ROBOT)
+        b = PyBulletBackend(SimConfig(physics_rate_hz=rate, actuator=ActuatorConfig(model="pd"),
+                                      perception=PerceptionConfig(perfect=True)), robot=ROBOT)
         try:
             pd[rate] = run_commands(b)
         finally:

@@ -9,6 +9,8 @@ from harness.protocols import CONTROL_PERIOD_S, Command
 from harness.robot import load_robot
 from harness.throws import ThrowerConfig, make_ledger
 from sim.backend import PyBulletBackend, SimConfig
+from sim.sensors import JointSensorConfig
+from sim.servo import ActuatorConfig
 from sim.stereo import PerceptionConfig
 
 PERFECT = dict(perception=PerceptionConfig(perfect=True))
@@ -138,8 +140,9 @@ def test_compute_time_delays_the_command(robot):
     """A command computed in 10 ms moves the arm later than one computed in 0 ms."""
     th = mechanical_throws(1)[0]
     moved = []
-    for compute in (0.0, 0.010):
-        b = PyBulletBackend(SimConfig(**PERFECT), robot=robot)
+    for compute in (0.0, 0.010):  # a servo without dead time: the 13 ms period shows the 10 ms
+        b = PyBulletBackend(SimConfig(**PERFECT, actuator=ActuatorConfig(dead_time_s=0.0),
+                                      joint_sensor=JointSensorConfig(model="ideal")), robot=robot)
         obs = b.reset(th)
         target = robot.home.copy()
         target[0] = 0.05

@@ -148,7 +148,14 @@ def test_pretrain_fk_and_head_path_match_pybullet():
 
     robot = load_robot()
     throw = make_ledger(ThrowerConfig(), 7, 1, robot.workspace(), LACROSSE)[0]
-    backend = PyBulletBackend(SimConfig(), LACROSSE, robot)
+    from sim.sensors import JointSensorConfig
+    from sim.servo import ActuatorConfig
+
+    # The kinematic pre-training model assumes the head follows the command (track_alpha = 1), as
+    # the legacy PD arm does; the servo lags it by its dead time (BGS fine-tuning in PyBullet
+    # absorbs that), so this check of the model runs on the PD arm with exact joint readings.
+    backend = PyBulletBackend(SimConfig(actuator=ActuatorConfig(model="pd"), joint_sensor=JointSensorConfig(model="ideal")),
+                              LACROSSE, robot)
     try:
         obs = backend.reset(throw)
         dt = CONTROL_PERIOD_S
