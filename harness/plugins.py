@@ -117,6 +117,9 @@ class Registry:
 @functools.lru_cache(maxsize=1)
 def discover() -> Registry:
     """The registry filled by every installed plugin's ``register`` (loaded once per process)."""
+    from harness.quiet import silence_third_party_output
+
+    silence_third_party_output()  # plugins import PyBullet / JAX (also in a joblib worker unpickling a config)
     registry = Registry()
     for ep in sorted(entry_points(group=ENTRY_POINT_GROUP), key=lambda e: e.name):
         try:
