@@ -1,18 +1,20 @@
 # The stand-in for the real robot (fine-tuning target / sim-to-"real" shift), same PyBullet backend
-# with the things a real cell gets wrong: ball aerodynamics, command transport delay, weaker/stiffer
-# drives, a livelier net and noisier, later perception. Every value is an assumption (no public
-# figure); sweep them. Use: python -m harness controller=bgs backend=sim_shifted
+# with the things a real cell gets wrong: ball aerodynamics, a slower servo with more dead time,
+# later joint data, a stereo rig noisier than its filter assumes, later perception with dropouts, a
+# less reliable proximity sensor (the net's material is sim's). Every value is an assumption (no
+# public figure); sweep them. What each costs SQP: README "Results" (benchmarks/shifted_ablation.sh).
+# Use: python -m harness controller=bgs backend=sim_shifted
 defaults:
   - /_schema/backend/sim@_here_
   - _self_
 name: sim_shifted
 physics_rate_hz: 600.0
 gui: false
-pd_delay_s: 0.02            # 20 ms command transport delay before the PD loop (paper footnote 1)
+pd_delay_s: 0.02            # actuator.model=pd only: 20 ms transport delay before the PD loop (paper footnote 1)
 position_gain: 0.25
 velocity_gain: 1.0
-torque_scale: 2.5           # a little softer than sim's 3.0
-pocket_restitution_min: 0.05  # a livelier net than sim's [0, 0.1]
+torque_scale: 2.5           # actuator.model=pd only: a little softer than sim's 3.0
+pocket_restitution_min: 0.05  # net.model=rigid only: a livelier bucket than sim's [0, 0.1]
 pocket_restitution_max: 0.2
 pocket_friction: 0.7
 rolling_friction: 0.002
@@ -60,7 +62,7 @@ net:
   stiffness_n_per_m: 2000.0       # at the pocket centre: a 5.5 m/s ball sinks ~26 mm ("a stroke of a few cm", parameters.md)
   stiffening_per_m2: 625.0        # k delta (1 + s delta^2): stiffness doubles at 40 mm as the strings straighten
   damping_n_s_per_m: 3.0          # linear normal damping (zeta 0.09 at the centre): the low-speed limit of restitution
-  hunt_crossley_n_s_per_m2: 3000.0  # lam delta rate. Calibrated, not documented: the a-priori 1000 (static-head e 0.30 at 5.5 m/s) let the paper's SQP catch 0/40 mechanical throws, against its 80-85 % on a real head; 3000 is the one value for every condition (catch-rate curve: docs/report)
+  hunt_crossley_n_s_per_m2: 3000.0  # lam delta rate. Calibrated, not documented: the a-priori 1000 (static-head e 0.30 at 5.5 m/s) let the paper's SQP catch 0/40 mechanical throws, against its 80-85 % on a real head; 3000 is the one value for every condition (SQP with the paper's planner timing, 40 mechanical throws: 0/40 at 1000, 34/40 at 3000; README Results)
   edge_stiffness_max_ratio: 20.0  # cap of the string-tension stiffness rise toward the tie line
   friction: 0.6                   # rubber ball on nylon mesh (assumption; rubber on textiles ~0.5-0.8)
   slip_damping_n_s_per_m: 30.0    # regularisation of sticking: slip time constant ~1.4 ms (numerical)
