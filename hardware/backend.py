@@ -25,10 +25,11 @@ import time
 
 import numpy as np
 
-from harness.ball import BallParams
+from harness.ball import STREAM_BALL_AERO, BallParams, draw_trial_ball
 from harness.clock import WallClock
 from harness.protocols import CONTROL_PERIOD_S, N_JOINTS, Observation, ThrowSpec
 from harness.robot import load_robot
+from harness.throws import trial_rng
 
 from hardware.config import HardwareConfig
 from hardware.egm.endpoint import EgmEndpoint
@@ -203,6 +204,18 @@ class CellBackend:
             "thrower_ack_s": self.thrower.last_ack_s,
             "diagnostics_at_s": (now - t0) * 1e-9,
         })
+        if self.cell is not None and self._throw is not None:
+            # the emulated world's ball of this throw (hardware.emulate.world draws the same), as
+            # sim records it; a real cell's ball has no such record
+            t = self._throw
+            ball = draw_trial_ball(self.ball, trial_rng(t.seed, t.thrower, t.trial, STREAM_BALL_AERO))
+            d["ball_aero"] = {"drag_coefficient": ball.drag_coefficient, "lift_scale": ball.lift_scale,
+                              "drag_scale": 1.0}
+            emu = self.cfg.emulator  # the emulated servo, keyed as sim's extra.timing.actuator
+            d["timing"] = {"actuator": {"model": "emulator", "dead_time_s": emu.dead_time_s,
+                                        "bandwidth_hz": emu.bandwidth_hz, "damping": emu.damping,
+                                        "jerk_limit_scale": emu.jerk_limit_scale,
+                                        "acceleration_limit_scale": emu.acceleration_limit_scale}}
         if self._fault is not None:
             self._last_trial_fault = self._fault
         else:

@@ -187,6 +187,10 @@ class EmulatorConfig(_Validated):
     dead_time_s: float = 0.0  # EGM servo dead time (EGM users measure 40-80 ms end to end; swept)
     bandwidth_hz: float = 12.0  # second-order servo natural frequency (assumption)
     damping: float = 1.0  # servo damping ratio (critically damped)
+    # > 0: the joint follows the servo loop as a model within robot.yaml's jerk limits x this
+    # (sim's drive model, hardware/emulate/servo.py; needs damping 1); 0: the clamped loop itself
+    jerk_limit_scale: float = 0.0
+    acceleration_limit_scale: float = 1.0  # x robot.yaml acceleration limits
     comm_timeout_s: float = 0.1  # EGMSetupUC \CommTimeout of the emulated controller
     max_speed_deviation_dps: float = 1000.0  # EGMActJoint \MaxSpeedDeviation, deg/s per EGM cycle
     tracker_rate_hz: float = 125.0
@@ -200,6 +204,11 @@ class EmulatorConfig(_Validated):
         _check_range("emulator.dead_time_s", self.dead_time_s, 0.0, 0.5)
         _check_range("emulator.bandwidth_hz", self.bandwidth_hz, 0.1, 200.0)
         _check_range("emulator.damping", self.damping, 0.1, 5.0)
+        _check_range("emulator.jerk_limit_scale", self.jerk_limit_scale, 0.0, 1000.0)
+        _check_range("emulator.acceleration_limit_scale", self.acceleration_limit_scale, 0.01, 100.0)
+        if self.jerk_limit_scale > 0 and self.damping != 1.0:
+            raise ValueError(f"backend.emulator.damping must be 1 (the critically damped drive model) when "
+                             f"backend.emulator.jerk_limit_scale > 0, got {self.damping}")
         _check_range("emulator.comm_timeout_s", self.comm_timeout_s, 0.008, 60.0)
         _check_range("emulator.max_speed_deviation_dps", self.max_speed_deviation_dps, 0.0, 1e6)
         _check_range("emulator.tracker_rate_hz", self.tracker_rate_hz, 1.0, 2000.0)

@@ -85,6 +85,11 @@ TENNIS = BallParams(
 )
 
 
+# the harness.throws.trial_rng stream every world (the simulator, the hardware emulator's ball)
+# draws its trial ball from, so that one (seed, thrower, trial) meets the same ball everywhere
+STREAM_BALL_AERO = 105
+
+
 def draw_trial_ball(nominal: BallParams, rng: np.random.Generator) -> BallParams:
     """The world's ball for one trial: C_D and the lift scale drawn uniformly from
     ``nominal.variation`` (always two uniforms, in that order, so the stream stays aligned);

@@ -2,6 +2,7 @@
 class over loopback), the tracker datagram, the sensor line, the limit filter as properties,
 the watchdog, and configuration errors that name their key before any motion."""
 
+import dataclasses
 import socket
 import time
 
@@ -229,3 +230,26 @@ def test_unknown_host_port_in_use_and_missing_device_name_their_key():
     with pytest.raises(HardwareConfigError, match=r"backend\.sensor\.url"):
         HardwareBackend(cfg, robot=ROBOT)
     assert time.monotonic() - t0 < 2.0
+
+
+def test_emulated_world_draws_the_simulators_trial_ball():
+    """One ledger row meets the same C_D and lift scale in the emulator's world as on ``sim``
+    (the same stream of the same draw), and every release of that row the same ball."""
+    from harness.ball import STREAM_BALL_AERO, BallParams, draw_trial_ball
+    from harness.throws import trial_rng
+    from hardware.emulate.world import World, ball_from_json
+    import sim.backend
+
+    assert sim.backend.STREAM_BALL_AERO == STREAM_BALL_AERO
+    nominal = ball_from_json(dataclasses.asdict(BallParams()))
+    assert nominal == BallParams()
+    world = World(nominal)
+    balls = set()
+    for trial in (3, 4, 3):
+        world.release(0.0, [0, 0, 1], [5, 0, 2], [0, 0, 0], (7, "mechanical", trial))
+        expected = draw_trial_ball(nominal, trial_rng(7, "mechanical", trial, sim.backend.STREAM_BALL_AERO))
+        assert world.ball == expected
+        balls.add((world.ball.drag_coefficient, world.ball.lift_scale))
+    assert len(balls) == 2 and all(b != (nominal.drag_coefficient, nominal.lift_scale) for b in balls)
+    world.release(0.0, [0, 0, 1], [5, 0, 2], [0, 0, 0])  # no ledger row: the nominal ball
+    assert world.ball == nominal

@@ -101,6 +101,7 @@ class EmulatedCell:
         self.egm_cfg = {
             "sensor_addr": list(egm_target), "period_s": period_s, "dead_time_s": cfg.dead_time_s,
             "bandwidth_hz": cfg.bandwidth_hz, "damping": cfg.damping, "comm_timeout_s": cfg.comm_timeout_s,
+            "jerk_limit_scale": cfg.jerk_limit_scale, "acceleration_limit_scale": cfg.acceleration_limit_scale,
             "max_speed_deviation_dps": cfg.max_speed_deviation_dps, "q0": [float(x) for x in q0],
             "bus_addrs": [["127.0.0.1", self.world.ports["bus"]], ["127.0.0.1", self.sensor.ports["bus"]]],
         }

@@ -12,14 +12,15 @@ from harness.robot import load_robot
 
 from hardware.egm.codec import EgmDecodeError, decode_sensor, encode_robot
 from hardware.emulate import bus
-from hardware.emulate.servo import DeadTime, ServoParams, servo_advance
+from hardware.emulate.servo import DeadTime, ServoParams, ServoState, follow_advance, servo_advance
 
 HISTORY = 400  # received references kept for the stats query (1.6 s at 250 Hz)
 
 
 class EgmRobotEmulator:
     def __init__(self, sensor_addr, period_s: float, dead_time_s: float, bandwidth_hz: float, damping: float,
-                 comm_timeout_s: float, max_speed_deviation_dps: float, q0, bus_addrs=(), **_):
+                 comm_timeout_s: float, max_speed_deviation_dps: float, q0, bus_addrs=(),
+                 jerk_limit_scale: float = 0.0, acceleration_limit_scale: float = 1.0, **_):
         robot = load_robot()
         self.sensor_addr = tuple(sensor_addr)
         self.period_s = period_s
@@ -27,10 +28,11 @@ class EgmRobotEmulator:
         self.max_dev = math.radians(max_speed_deviation_dps)  # rad/s (the rail: mm/s -> m/s below)
         self.max_dev_vec = np.full(7, self.max_dev)
         self.max_dev_vec[0] = max_speed_deviation_dps / 1000.0
+        jerk = np.asarray(robot.jerk_max) * jerk_limit_scale if jerk_limit_scale > 0 else None
         self.params = ServoParams(bandwidth_hz, damping, dead_time_s, np.asarray(robot.qd_max),
-                                  np.asarray(robot.qdd_max))
-        self.q = np.asarray(q0, dtype=float).copy()
-        self.qd = np.zeros(7)
+                                  np.asarray(robot.qdd_max) * acceleration_limit_scale, jerk,
+                                  np.asarray(robot.q_min), np.asarray(robot.q_max))
+        self.servo = ServoState.at_rest(q0)
         self.ref_q, self.ref_qd = self.q.copy(), np.zeros(7)
         self.dead = DeadTime(dead_time_s, (self.q, self.qd))
         self.bus_addrs = [tuple(a) for a in bus_addrs]
@@ -99,16 +101,27 @@ class EgmRobotEmulator:
             "timeout_events": self.timeout_events[-20:],
         }
 
+    @property
+    def q(self) -> np.ndarray:
+        return self.servo.q
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.servo.qd
+
     def _advance(self, now: float) -> None:
         if not self.motors_on:
-            self.qd = np.zeros(7)  # brakes on
+            self.servo.rest_here()  # brakes on
             self.dead.reset(self.q, self.qd, now)
             return
         q_ref, qd_ref, t_ref = self.dead.current(now)
         # first-order hold of the reference from when it took effect
         span = self.period_s
         q_ref = q_ref + qd_ref * max(0.0, now - span - t_ref)
-        self.q, self.qd = servo_advance(self.q, self.qd, q_ref, qd_ref, span, self.params)
+        if self.params.jerk_max is None:
+            self.servo.q, self.servo.qd = servo_advance(self.q, self.qd, q_ref, qd_ref, span, self.params)
+        else:
+            follow_advance(self.servo, q_ref, qd_ref, span, self.params)
 
     def _check_timeout(self, now: float) -> None:
         if self.mci_running and self.last_rx is not None and now - self.last_rx > self.comm_timeout_s:

@@ -57,7 +57,8 @@ def main(cfg: dict) -> None:
                             t_ns = time.monotonic_ns()
                             v = np.asarray(armed["release_vel"], float) + jitter * rng.standard_normal(3)
                             release = {"kind": "release", "t_ns": t_ns, "p": armed["release_pos"],
-                                       "v": v.tolist(), "spin": armed["spin"], "trial": armed.get("trial")}
+                                       "v": v.tolist(), "spin": armed["spin"], "trial": armed.get("trial"),
+                                       "seed": armed.get("seed"), "thrower": armed.get("thrower")}
                             for a in world_addrs:
                                 bus.send(out, a, release)
                             armed = None

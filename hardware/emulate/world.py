@@ -8,6 +8,11 @@ is in the pocket's sensor volume it rides with the head, settling to the volume'
 datagrams: position + N(0, noise^2), velocity + N(0, (noise x rate)^2), a diagonal covariance
 that says so, ``n_views = 2``; a dropout frame (and every frame without a ball in flight) is
 published with BALL clear. The world's ball is also sent on the bus for the sensor emulator.
+
+The ball of a throw is the simulator's: :func:`harness.ball.draw_trial_ball` from the nominal
+ball's ``variation`` with the ledger row's own stream (``trial_rng(seed, thrower, trial,
+STREAM_BALL_AERO)``, carried by the release message), so one throw meets the same C_D and lift
+scale on ``sim`` and here; a release without a ledger row keeps the nominal ball.
 """
 
 from __future__ import annotations
@@ -16,8 +21,9 @@ import time
 
 import numpy as np
 
-from harness.ball import BallParams, rk4_step
+from harness.ball import STREAM_BALL_AERO, AeroVariation, BallParams, draw_trial_ball, rk4_step
 from harness.robot import load_robot
+from harness.throws import trial_rng
 
 from hardware.emulate import bus
 from hardware.tracker.datagram import FLAG_BALL, FLAG_RELEASE, TrackerDatagram, pack
@@ -30,7 +36,8 @@ class World:
 
     def __init__(self, ball: BallParams):
         self.robot = load_robot()
-        self.ball = ball
+        self.nominal_ball = ball
+        self.ball = ball  # this throw's ball (see release)
         self.flying = False
         self.p = np.full(3, np.nan)
         self.v = np.zeros(3)
@@ -40,7 +47,11 @@ class World:
         lo, hi = self.robot.pocket_volume
         self.pocket_centre = 0.5 * (np.asarray(lo) + np.asarray(hi))
 
-    def release(self, t: float, p, v, spin) -> None:
+    def release(self, t: float, p, v, spin, ledger_row: tuple[int, str, int] | None = None) -> None:
+        """Release the ball at ``t`` (s) from ``p`` (3,) m with ``v`` (3,) m/s and ``spin`` (3,)
+        rad/s; ``ledger_row`` = (seed, thrower, trial) draws the trial's ball (module docstring)."""
+        self.ball = self.nominal_ball if ledger_row is None else draw_trial_ball(
+            self.nominal_ball, trial_rng(*ledger_row, STREAM_BALL_AERO))
         self.p, self.v, self.spin = np.asarray(p, float), np.asarray(v, float), np.asarray(spin, float)
         self.flying, self.caught_local, self.release_t = True, None, t
 
@@ -65,6 +76,14 @@ class World:
             self.caught_local = head_rot.T @ (self.p - head_pos)
 
 
+def ball_from_json(fields: dict) -> BallParams:
+    """The :class:`BallParams` that ``dataclasses.asdict`` gave (its variation a nested dict)."""
+    fields = dict(fields)
+    if isinstance(fields.get("variation"), dict):
+        fields["variation"] = AeroVariation(**fields["variation"])
+    return BallParams(**fields)
+
+
 def head_pose(robot, joints: dict | None, now_ns: int):
     if joints is None:
         return None, None
@@ -75,7 +94,7 @@ def head_pose(robot, joints: dict | None, now_ns: int):
 
 def main(cfg: dict) -> None:
     life = bus.Lifetime(cfg.get("max_s", 600.0), cfg.get("parent_pid"))
-    world = World(BallParams(**cfg.get("ball", {})))
+    world = World(ball_from_json(cfg.get("ball", {})))
     rng = np.random.default_rng(cfg.get("seed", 0))
     rate, latency = float(cfg["rate_hz"]), float(cfg["latency_s"])
     noise, dropout = float(cfg["noise_m"]), float(cfg["dropout"])
@@ -100,7 +119,8 @@ def main(cfg: dict) -> None:
             if msg.get("kind") == "joints":
                 joints = msg
             elif msg.get("kind") == "release":
-                world.release(msg["t_ns"] * 1e-9, msg["p"], msg["v"], msg["spin"])
+                row = (msg["seed"], msg["thrower"], msg["trial"]) if msg.get("seed") is not None else None
+                world.release(msg["t_ns"] * 1e-9, msg["p"], msg["v"], msg["spin"], row)
                 next_frame = msg["t_ns"] * 1e-9 + float(cfg.get("phase_s", 0.0)) + 1e-4  # frames from the release on
                 next_world = msg["t_ns"] * 1e-9
                 first_frame_of_throw = True

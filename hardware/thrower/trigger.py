@@ -1,7 +1,7 @@
 """Thrower trigger over TCP, one JSON object per line each way.
 
-``{"cmd": "arm", "trial": n, "release_pos": [..], "release_vel": [..], "spin": [..]}`` loads the
-ledger's throw; ``{"cmd": "fire"}`` releases it. Every request is answered with
+``{"cmd": "arm", "seed": s, "thrower": name, "trial": n, "release_pos": [..], "release_vel": [..],
+"spin": [..]}`` loads the ledger's throw; ``{"cmd": "fire"}`` releases it. Every request is answered with
 ``{"ok": true, ...}`` or ``{"ok": false, "error": "..."}`` within ``thrower.ack_timeout_s``.
 
 The trigger is interlocked: :meth:`ThrowerTrigger.fire` takes the arm's readiness check and
@@ -87,8 +87,11 @@ class ThrowerTrigger:
         return reply
 
     def arm(self, throw: ThrowSpec) -> None:
-        self._request({"cmd": "arm", "trial": throw.trial, "release_pos": list(throw.release_pos),
-                       "release_vel": list(throw.release_vel), "spin": list(throw.spin)})
+        # seed and thrower name the ledger row (a real thrower ignores them; the emulated world
+        # draws the trial's ball from them, as the simulator does)
+        self._request({"cmd": "arm", "seed": throw.seed, "thrower": throw.thrower, "trial": throw.trial,
+                       "release_pos": list(throw.release_pos), "release_vel": list(throw.release_vel),
+                       "spin": list(throw.spin)})
 
     def fire(self, not_ready: Callable[[], str | None]) -> float:
         """Fire if ``not_ready()`` returns None; returns the ack round trip (s)."""
