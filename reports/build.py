@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
-from harness.records import SCHEMA_VERSION, atomic_write_text
+from harness.records import SCHEMA_VERSION, atomic_write_text, read_identity
+from harness.sweep import parse_overrides
 from reports import figures, tables
 from reports.document import Doc
 from reports.figures import Figure, Style
@@ -80,6 +82,7 @@ def build_report(data: ReportData, out_dir: Path, opts: Options = Options()) -> 
         style = Style(data.trials)
         _robustness(doc, res, data.trials, catch, style, out_dir)
         _latency(doc, res, data.trials, style, out_dir)
+        _sensitivity(doc, res, data, out_dir)
     if data.logs:
         _training(doc, res, data, out_dir, opts)
     if data.has_trials:
@@ -183,6 +186,55 @@ def _latency(doc: Doc, res: Result, trials: pd.DataFrame, style: Style, out_dir:
     if fig is not None:
         res.figures.append(fig)
         doc.figure(fig)
+
+
+AXIS_NOTES = "_axis_notes.json"  # in a source directory: {key: {"label": ..., "values": {value: text}}}
+
+
+def _job_overrides(trials: pd.DataFrame) -> dict[str, dict[str, str]]:
+    """job -> its overrides: the run's ``_job.json``, else the ``key=value`` segments of its path."""
+    out = {}
+    for job, job_dir in trials.drop_duplicates("job")[["job", "_job_dir"]].itertuples(index=False):
+        try:
+            ident = read_identity(Path(job_dir))
+        except ValueError:  # damaged: reports.load has listed it already
+            ident = None
+        own = ident.get("overrides") if ident else None
+        out[job] = {str(k): str(v) for k, v in own.items()} if isinstance(own, dict) else parse_overrides(job)
+    return out
+
+
+def _axis_notes(sources: list[str], res: Result) -> dict[str, figures.AxisNote]:
+    """The :data:`AXIS_NOTES` of the source directories (a broken file is a problem line)."""
+    notes: dict[str, figures.AxisNote] = {}
+    for src in sources:
+        path = Path(src) / AXIS_NOTES
+        if not path.is_file():
+            continue
+        try:
+            for key, note in json.loads(path.read_text()).items():
+                notes[key] = figures.AxisNote(str(note["label"]),
+                                              {float(v): str(t) for v, t in note["values"].items()})  # fmt: skip
+        except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+            res.problems.append(f"{path}: unreadable axis notes ({type(exc).__name__}: {exc}); ticks left bare")
+    return notes
+
+
+def _sensitivity(doc: Doc, res: Result, data: ReportData, out_dir: Path) -> None:
+    table = tables.sensitivity_table(data.trials, _job_overrides(data.trials))
+    if not len(table):
+        return
+    doc.heading(1, "Sensitivity")
+    doc.para("Catch rate against every configuration value a sweep varied: an override key that takes "
+             f"at least {tables.SENSITIVITY_MIN_VALUES} numeric values across jobs of the same controller, "
+             "backend and thrower whose other overrides (`fixed`) agree; n = reachable throws, "
+             "Clopper–Pearson 95% intervals.")  # fmt: skip
+    fig = figures.sensitivity(table, out_dir, _axis_notes(data.sources, res))
+    res.figures.append(fig)
+    doc.figure(fig)
+    shown = table.copy()
+    shown["value"] = [f"{v:g}" for v in table["value"]]
+    doc.table(tables.write_table(out_dir, "sensitivity", shown, caption="Sensitivity", csv_table=table))
 
 
 def _training(doc: Doc, res: Result, data: ReportData, out_dir: Path, opts: Options) -> None:

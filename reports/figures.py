@@ -12,6 +12,8 @@
 * ``training_curves``  Figure 2: BGS mean reward and eval catch rate vs iteration (or episodes),
                        one column per phase (sim, finetune), SQP's catch rate on the same
                        backend and thrower as a horizontal reference (band: its CP interval).
+* ``sensitivity``      catch rate vs each swept numeric override (``tables.sensitivity_table``),
+                       one panel per key, one line per controller, CP 95% error bars.
 
 A condition a controller never ran is a gap (NaN), never an error. A figure without any data
 is not drawn; :func:`make_figures` says why in its ``skipped`` list.
@@ -278,6 +280,74 @@ def latency(trials: pd.DataFrame, style: Style, out_dir: Path) -> Figure | None:
                 "Controller latency per trial: solve time (asynchronous planner) and action time "
                 "(the synchronous 75 Hz call), per-trial medians (solid) and maxima (pale), log scale, "
                 "13.3 ms budget dashed; deadline misses as % of control ticks.")  # fmt: skip
+
+
+def _series_labels(panel: pd.DataFrame) -> dict[tuple, str]:
+    """Line label per (controller, backend, thrower, fixed) of one panel: the controller, plus
+    whatever else tells two lines of the same controller apart."""
+    keys = list(dict.fromkeys(zip(panel["controller"], panel["backend"], panel["thrower"], panel["fixed"])))
+    labels = {}
+    for key in keys:
+        ctrl = key[0]
+        same = [k for k in keys if k[0] == ctrl]
+        parts = [f"{name}" for i, name in ((1, key[1]), (2, key[2])) if len({k[i] for k in same}) > 1]
+        if len({k[3] for k in same}) > 1:
+            parts.append(key[3] or "no other overrides")
+        labels[key] = ctrl + (f" ({'; '.join(parts)})" if parts else "")
+    return labels
+
+
+@dataclass(frozen=True)
+class AxisNote:
+    """What the values of one swept key mean, e.g. the restitution each pocket damping gives."""
+
+    label: str  # what the texts are, for the caption
+    by_value: dict[float, str]  # value -> text written under its tick
+
+
+def sensitivity(table: pd.DataFrame, out_dir: Path, notes: dict[str, AxisNote] | None = None) -> Figure | None:
+    """Catch rate vs each swept key of ``table`` (:func:`reports.tables.sensitivity_table`);
+    ``notes``: key -> :class:`AxisNote`, its texts under the ticks and its label in the caption."""
+    if not len(table):
+        return None
+    notes = notes or {}
+    keys = list(dict.fromkeys(table["key"]))
+    ncols = min(len(keys), 2)
+    nrows = math.ceil(len(keys) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(5.6 * ncols, 3.7 * nrows), squeeze=False, layout="constrained")
+    styles = ["-", "--", ":", "-."]
+    for ax, key in zip(axes.flat, keys, strict=False):
+        panel = table.loc[table["key"] == key]
+        labels = _series_labels(panel)
+        seen: dict[str, int] = {}
+        span = float(panel["value"].max() - panel["value"].min()) or 1.0
+        for i, (skey, label) in enumerate(labels.items()):
+            g = panel.loc[(panel["controller"] == skey[0]) & (panel["backend"] == skey[1])
+                          & (panel["thrower"] == skey[2]) & (panel["fixed"] == skey[3])].sort_values("value")  # fmt: skip
+            rate = g["rate"].to_numpy(dtype=float)
+            lo, hi = g["ci_low"].to_numpy(dtype=float), g["ci_high"].to_numpy(dtype=float)
+            line = styles[seen.get(skey[0], 0) % len(styles)]
+            seen[skey[0]] = seen.get(skey[0], 0) + 1
+            dodge = (i - (len(labels) - 1) / 2) * 0.012 * span  # side by side, so the bars stay readable
+            ax.errorbar(g["value"].to_numpy(dtype=float) + dodge, rate, yerr=_yerr(rate, lo, hi), marker="o", capsize=3,
+                        color=controller_colour(skey[0]), linestyle=line,
+                        label=f"{label}, n={int(g['n'].min())}–{int(g['n'].max())}"
+                        if g["n"].nunique() > 1 else f"{label}, n={int(g['n'].iloc[0])}")  # fmt: skip
+        values = sorted(set(panel["value"].astype(float)))
+        key_notes = notes[key].by_value if key in notes else {}
+        ticks = [f"{v:g}" + (f"\n{key_notes[v]}" if v in key_notes else "") for v in values]
+        ax.set_xticks(values, ticks, fontsize=7 if key_notes else 8)
+        ax.set_xlabel(key, fontsize=9)
+        _percent_axis(ax)
+        ax.legend(fontsize=7, loc="best")
+    for ax in list(axes.flat)[len(keys):]:
+        ax.set_visible(False)
+    noted = [f"{k}: {notes[k].label}" for k in keys if k in notes]
+    return save(fig, out_dir, "sensitivity",
+                "Catch rate vs each configuration value a sweep varied (override keys that take at least "
+                "3 numeric values across the jobs of one controller, backend and thrower, all other "
+                "overrides the same), Clopper–Pearson 95% intervals, one line per controller"
+                + (f"; under the ticks ({'; '.join(noted)})" if noted else "") + ".")  # fmt: skip
 
 
 def _reference(trials: pd.DataFrame, ref: str, backend: str, thrower: str) -> list[tuple[str, int, int]]:

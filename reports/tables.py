@@ -17,6 +17,7 @@ Tables
     unpaired        Fisher (or Barnard) exact, where two samples share no throws: two
                     controllers that ran different ledgers, or one controller on two backends
     latency         per controller: solve / act time, deadline misses vs the 13.3 ms budget
+    sensitivity     catch rate vs each numeric override a series of jobs sweeps (>= 3 values)
     incomplete      jobs that did not complete
 """
 
@@ -31,7 +32,16 @@ import pandas as pd
 
 from harness.protocols import CONTROL_PERIOD_S
 from harness.records import atomic_write_text
-from harness.stats import OUTCOME_COLUMNS, format_markdown, holm, mcnemar_table, sweep_table, unpaired_test
+from harness.stats import (
+    OUTCOME_COLUMNS,
+    clopper_pearson,
+    format_markdown,
+    holm,
+    mcnemar_table,
+    reachable_mask,
+    sweep_table,
+    unpaired_test,
+)
 from reports.load import Incomplete, ordered_conditions
 
 BUDGET_MS = 1000.0 * CONTROL_PERIOD_S  # 13.33 ms at 75 Hz
@@ -225,6 +235,59 @@ def latency_table(trials: pd.DataFrame) -> pd.DataFrame:
         row["missed_ticks_pct"] = 100.0 * misses.sum() / ticks.sum() if ticks.sum() else math.nan
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+SENSITIVITY_MIN_VALUES = 3  # a series needs this many distinct values of its key
+SENSITIVITY_SKIP_KEYS = ("thrower.yaw_deg", "seed")  # yaw has its own figure; seeds are replicates
+SENSITIVITY_COLUMNS = ["key", "value", "controller", "backend", "thrower", "fixed",
+                       "n", "caught", "rate", "ci_low", "ci_high"]  # fmt: skip
+
+
+def _numeric(text: str) -> float | None:
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return value if math.isfinite(value) else None
+
+
+def sensitivity_table(trials: pd.DataFrame, overrides: dict[str, dict[str, str]]) -> pd.DataFrame:
+    """Catch rate against every override key that a series of jobs sweeps.
+
+    ``overrides``: job -> its overrides (``_job.json``). A series is the jobs of one backend,
+    thrower and controller (the record's own name, ``controller_name``) whose overrides agree
+    except for one key with a numeric value; it is kept when that key takes at least
+    :data:`SENSITIVITY_MIN_VALUES` distinct values (:data:`SENSITIVITY_SKIP_KEYS` excepted).
+    One row per (series, value): ``fixed`` is the series' other overrides (``k=v,...``), then n
+    reachable throws, caught, rate and the Clopper–Pearson 95 % interval (jobs of the same
+    value pooled). Sorted by key, controller, backend, thrower, fixed, value.
+    """
+    if not len(trials):
+        return pd.DataFrame(columns=SENSITIVITY_COLUMNS)
+    jobs = trials.drop_duplicates("job")
+    series: dict[tuple, dict[float, list[str]]] = {}
+    for job, backend, thrower, ctrl in zip(jobs["job"], jobs["backend"], jobs["thrower"], jobs["controller_name"],
+                                           strict=True):  # fmt: skip
+        own = overrides.get(job, {})
+        for key, text in own.items():
+            value = _numeric(str(text))
+            if value is None or key in SENSITIVITY_SKIP_KEYS:
+                continue
+            fixed = ",".join(f"{k}={v}" for k, v in sorted(own.items()) if k != key)
+            series.setdefault((key, str(ctrl), str(backend), str(thrower), fixed), {}).setdefault(value, []).append(job)
+    rows = []
+    for (key, ctrl, backend, thrower, fixed), points in sorted(series.items()):
+        if len(points) < SENSITIVITY_MIN_VALUES:
+            continue
+        for value, members in sorted(points.items()):
+            sub = trials.loc[trials["job"].isin(members)]
+            sub = sub.loc[reachable_mask(sub)]
+            k, n = int(sub["caught"].astype(bool).sum()), len(sub)
+            lo, hi = clopper_pearson(k, n)
+            rows.append({"key": key, "value": value, "controller": ctrl, "backend": backend, "thrower": thrower,
+                         "fixed": fixed, "n": n, "caught": k, "rate": k / n if n else math.nan,
+                         "ci_low": lo, "ci_high": hi})  # fmt: skip
+    return pd.DataFrame(rows, columns=SENSITIVITY_COLUMNS)
 
 
 def incomplete_table(incomplete: list[Incomplete]) -> pd.DataFrame:
