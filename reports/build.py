@@ -79,6 +79,7 @@ def build_report(data: ReportData, out_dir: Path, opts: Options = Options()) -> 
         catch = tables.catch_rate_table(data.trials)
         _catch_rate(doc, catch, out_dir)
         _comparisons(doc, data.trials, catch, out_dir, opts)
+        _parity(doc, data.trials, out_dir)
         style = Style(data.trials)
         _robustness(doc, res, data.trials, catch, style, out_dir)
         _latency(doc, res, data.trials, style, out_dir)
@@ -156,6 +157,26 @@ def _comparisons(doc: Doc, trials: pd.DataFrame, catch: pd.DataFrame, out_dir: P
              "throw: controllers that ran different ledgers of the same condition, or one controller "
              "on two backends (e.g. sim vs hardware). p_holm: Holm across conditions per pair.")  # fmt: skip
     doc.table(tables.write_table(out_dir, "unpaired", unpaired, caption="Unpaired exact tests"))
+
+
+def _parity(doc: Doc, trials: pd.DataFrame, out_dir: Path) -> None:
+    """Sim vs hardware on the same throws (benchmarks/hw_parity.py), when the records hold both."""
+    parity = tables.parity_table(trials)
+    if not len(parity):
+        return
+    doc.heading(1, "Sim vs hardware parity")
+    doc.para("The same reachable throws (seed, thrower, trial) of one controller on a simulated backend and on "
+             "`hardware` (the loopback emulators, or the cell) with the same actuator dead time "
+             "(`extra.timing.actuator.dead_time_s`). The emulated pocket is kinematic (a catch = the ball "
+             "centre entered the pocket volume), so hardware's catch is compared with sim's *entered the "
+             "pocket* (caught, bounce_out or dropped); sim caught minus entered is the compliant mesh's "
+             "extra failures. Inside each other's CI: each rate against the other's Clopper–Pearson 95% "
+             "interval; p_value: exact McNemar, sim entered vs hardware caught. Head gap: |head_sim − "
+             "head_hw| when the ball first entered sim's pocket (else hardware's), both by FK of the "
+             "measured joints from the saved trajectories. Dead-time cost: catch-rate points lost "
+             "against the smallest dead time of the same controller (sim: its catch rate).")  # fmt: skip
+    doc.table(tables.write_table(out_dir, "parity", tables.parity_display(parity), caption="Sim vs hardware parity",
+                                 csv_table=parity))
 
 
 def _robustness(doc: Doc, res: Result, trials: pd.DataFrame, catch: pd.DataFrame, style: Style, out_dir: Path) -> None:

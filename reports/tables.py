@@ -408,3 +408,144 @@ def write_table(out_dir: Path, name: str, table: pd.DataFrame, caption: str | No
         md = "_(no rows)_\n"
     atomic_write_text(tdir / f"{name}.tex", latex_tabular(header, rows, caption))
     return WrittenTable(name, md, header, rows, tdir / f"{name}.csv", tdir / f"{name}.tex")
+
+
+# --------------------------------------------------------------------------------------------
+# Sim vs hardware parity (benchmarks/hw_parity.py, docs/hardware.md)
+# --------------------------------------------------------------------------------------------
+
+PARITY_HARDWARE = "hardware"
+# the ball was in the pocket at some tick (the emulated cell's catch is exactly that: its pocket
+# is kinematic, so sim's bounce-outs and drops are the compliant mesh's extra failures)
+ENTERED_OUTCOMES = ("caught", "bounce_out", "dropped")
+PARITY_COLUMNS = ["controller", "condition", "thrower", "sim_backend", "dead_time_ms", "n", "sim_caught",
+                  "sim_entered", "hw_caught", "hw_inside_sim_ci", "sim_inside_hw_ci", "p_value",
+                  "head_gap_mm_median", "head_gap_n", "sim_dead_time_cost_pts", "hw_dead_time_cost_pts"]
+
+
+def actuator_dead_time_s(extra: str) -> float:
+    """The dead time (s) a record's backend applied between command and servo
+    (``extra.timing.actuator.dead_time_s``: sim and the emulated cell record it); nan if absent."""
+    import json
+
+    try:
+        value = json.loads(extra or "{}").get("timing", {}).get("actuator", {}).get("dead_time_s")
+        return float(value) if value is not None else math.nan
+    except (ValueError, TypeError, AttributeError):
+        return math.nan
+
+
+def head_gap_at_entry_m(sim, hw, fk) -> float:
+    """|head_sim - head_hw| (m) when the ball first entered sim's pocket (its ground truth), else
+    when hardware's proximity sensor first saw it: both heads by ``fk`` of the measured joints,
+    linearly interpolated to that time, so both sides are measured alike. nan if it never
+    entered. ``sim``, ``hw``: :class:`harness.protocols.EpisodeTrace`."""
+    for trace, flags in ((sim, sim.in_pocket), (hw, hw.proximity)):
+        hits = np.flatnonzero(np.asarray(flags, dtype=bool))
+        if hits.size:
+            t_entry = float(trace.t[hits[0]])
+            break
+    else:
+        return math.nan
+    heads = []
+    for trace in (sim, hw):
+        if not trace.t[0] <= t_entry <= trace.t[-1]:
+            return math.nan
+        q = np.array([np.interp(t_entry, trace.t, trace.q[:, j]) for j in range(trace.q.shape[1])])
+        heads.append(fk(q)[0])
+    return float(np.linalg.norm(heads[0] - heads[1]))
+
+
+def _saved_trace_gap(sim_row, hw_row) -> float:
+    """:func:`head_gap_at_entry_m` from the two trials' saved trajectories (nan if one is missing)."""
+    from harness.records import load_trace
+    from harness.robot import load_robot
+    from reports.load import has_trace, trace_path
+
+    if not (has_trace(sim_row) and has_trace(hw_row)):
+        return math.nan
+    return head_gap_at_entry_m(load_trace(trace_path(sim_row)), load_trace(trace_path(hw_row)), load_robot().fk)
+
+
+def parity_table(trials: pd.DataFrame, head_gap=_saved_trace_gap) -> pd.DataFrame:
+    """Sim vs hardware on the same throws: per (controller, condition, sim backend) with
+    hardware trials of the same (seed, thrower, trial) and the same actuator dead time, the
+    reachable pairs' counts (sim caught, sim entered the pocket, hardware caught), whether the
+    hardware rate lies inside sim-entered's Clopper-Pearson 95 % interval and the reverse, the
+    exact McNemar p of sim-entered vs hardware, the median of ``head_gap(sim_row, hw_row)`` (m ->
+    mm) over the pairs where it is finite, and what the dead time costs each side in catch-rate
+    points against the smallest dead time of the same controller, sim backend and thrower (sim:
+    its catch rate). Empty without such pairs."""
+    from harness.stats import clopper_pearson, paired_table, reachable_mask
+
+    if not len(trials) or PARITY_HARDWARE not in set(trials["backend"]):
+        return pd.DataFrame(columns=PARITY_COLUMNS)
+    df = trials.copy()
+    df["_dead"] = [actuator_dead_time_s(e) for e in df.get("extra", pd.Series([""] * len(df), index=df.index))]
+    df["_ok"] = reachable_mask(df)
+    key = ["controller", "condition", "seed", "thrower", "trial"]
+    hw = df.loc[df["backend"] == PARITY_HARDWARE]
+    rows = []
+    for sim_backend in sorted(set(df["backend"]) - {PARITY_HARDWARE}):
+        pairs = df.loc[df["backend"] == sim_backend].merge(hw, on=key, suffixes=("_s", "_h"))
+        pairs = pairs.loc[pairs["_ok_s"] & pairs["_ok_h"] & np.isclose(pairs["_dead_s"], pairs["_dead_h"])]
+        for (ctrl, cond, thrower), g in pairs.groupby(["controller", "condition", "thrower"], sort=True):
+            sim_caught = g["caught_s"].astype(bool).to_numpy()
+            entered = g["outcome_s"].isin(ENTERED_OUTCOMES).to_numpy()
+            hw_caught = g["caught_h"].astype(bool).to_numpy()
+            n = len(g)
+            lo_s, hi_s = clopper_pearson(int(entered.sum()), n)
+            lo_h, hi_h = clopper_pearson(int(hw_caught.sum()), n)
+            gaps = []
+            for _, r in g.iterrows():
+                sim_row = {c[:-2]: v for c, v in r.items() if c.endswith("_s")} | {k: r[k] for k in key}
+                hw_row = {c[:-2]: v for c, v in r.items() if c.endswith("_h")} | {k: r[k] for k in key}
+                gaps.append(head_gap(sim_row, hw_row))
+            gaps = np.asarray(gaps, dtype=float)
+            finite = gaps[np.isfinite(gaps)]
+            rows.append({
+                "controller": ctrl, "condition": cond, "thrower": thrower, "sim_backend": sim_backend,
+                "dead_time_ms": 1000.0 * float(g["_dead_s"].iloc[0]), "n": n,
+                "sim_caught": int(sim_caught.sum()), "sim_entered": int(entered.sum()),
+                "hw_caught": int(hw_caught.sum()),
+                "hw_inside_sim_ci": bool(lo_s <= hw_caught.mean() <= hi_s),
+                "sim_inside_hw_ci": bool(lo_h <= entered.mean() <= hi_h),
+                "p_value": paired_table(entered, hw_caught).p_value,
+                "head_gap_mm_median": 1000.0 * float(np.median(finite)) if finite.size else math.nan,
+                "head_gap_n": int(finite.size),
+            })
+    out = pd.DataFrame(rows, columns=PARITY_COLUMNS[:-2])
+    for side, col in (("sim", "sim_caught"), ("hw", "hw_caught")):
+        rate = out[col] / out["n"]
+        base = out.groupby(["controller", "sim_backend", "thrower"])["dead_time_ms"].transform("min")
+        ref = {k: r for k, r in zip(zip(out["controller"], out["sim_backend"], out["thrower"], out["dead_time_ms"]), rate)}
+        out[f"{side}_dead_time_cost_pts"] = [
+            math.nan if d == b else 100.0 * (ref.get((c, s, t, b), math.nan) - r)
+            for c, s, t, d, b, r in zip(out["controller"], out["sim_backend"], out["thrower"], out["dead_time_ms"],
+                                        base, rate)]  # fmt: skip
+    return out.sort_values(["sim_backend", "controller", "dead_time_ms"], kind="stable").reset_index(drop=True)
+
+
+def parity_display(table: pd.DataFrame) -> pd.DataFrame:
+    """:func:`parity_table` for reading: rates with their CP 95 % intervals, the dead-time cost."""
+    from harness.stats import clopper_pearson
+
+    def cell(k: int, n: int) -> str:
+        lo, hi = clopper_pearson(int(k), int(n))
+        return rate_cell({"n": n, "rate": k / n if n else math.nan, "ci_low": lo, "ci_high": hi})
+
+    rows = []
+    for r in table.itertuples():
+        inside = {(True, True): "both", (True, False): "hw in sim's", (False, True): "sim in hw's"}
+        rows.append({
+            "controller": r.controller, "sim backend": r.sim_backend, "dead time ms": f"{r.dead_time_ms:g}",
+            "sim caught": cell(r.sim_caught, r.n), "sim entered pocket": cell(r.sim_entered, r.n),
+            "hardware caught": cell(r.hw_caught, r.n),
+            "inside each other's CI": inside.get((r.hw_inside_sim_ci, r.sim_inside_hw_ci), "neither"),
+            "p_value": r.p_value,
+            "median head gap at entry (mm)": DASH if not math.isfinite(r.head_gap_mm_median)
+            else f"{r.head_gap_mm_median:.1f} (n={r.head_gap_n})",
+            "dead-time cost sim / hw (pts)": DASH if not math.isfinite(r.sim_dead_time_cost_pts)
+            else f"{r.sim_dead_time_cost_pts:+.0f} / {r.hw_dead_time_cost_pts:+.0f}",
+        })
+    return pd.DataFrame(rows)

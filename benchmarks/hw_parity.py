@@ -1,0 +1,140 @@
+"""Sim vs emulated-hardware parity (issue 13): the same throws on ``sim`` and on the loopback
+emulators of ``backend=hardware``, first with no dead time on either side, then with 40 ms on both.
+
+    python benchmarks/hw_parity.py                         # everything, then the JSON
+    nice -n 10 python benchmarks/hw_parity.py --phase sim  # the simulated half (batch job)
+    python benchmarks/hw_parity.py --phase hardware        # the real-time half, normal priority
+    python benchmarks/hw_parity.py --phase analyse         # only benchmarks/results/hw_parity.json
+    python -m reports /work/runs/d/parity/sim /work/runs/d/parity/hardware --out /tmp/parity_report
+
+Matching (the emulator is told sim's actuator, read from the composed ``backend=sim`` config,
+so it cannot drift): ``backend.emulator.bandwidth_hz`` = sim's ``actuator.bandwidth_hz``,
+``damping`` 1 (sim's loop is critically damped), ``jerk_limit_scale`` and
+``acceleration_limit_scale`` sim's (the emulator then runs sim's drive model: model following
+within the jerk limits, tests/test_emulator_servo.py), the dead time the same on both
+(``backend.actuator.dead_time_s`` / ``backend.emulator.dead_time_s``). Both sides detect the
+catch with their proximity sensor (``loop.catch_source=proximity``) and save trajectories.
+What stays different is listed in docs/hardware.md (the pocket above all: the emulator's is
+kinematic, sim's the compliant mesh; the fair comparison is therefore the emulator's catch
+against sim's *entered the pocket*, with the mesh's bounce-outs and drops reported apart).
+
+Each job is ``<out>/<backend>/<controller>/dead<ms>/`` with the job override
+``parity.dead_time_s`` (the one label both backends share, so ``python -m reports`` puts the
+two backends of one controller and dead time in one condition). Jobs resume. Figures:
+:func:`reports.tables.parity_table` (the report's own table) -> benchmarks/results/hw_parity.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from harness.config import register  # noqa: E402
+from harness.quiet import silence_third_party_output  # noqa: E402
+from harness.records import atomic_write_text  # noqa: E402
+from harness.run import check_config, run_job  # noqa: E402
+
+PARITY_KEY = "parity.dead_time_s"
+RESULT = ROOT / "benchmarks" / "results" / "hw_parity.json"
+
+
+def common_overrides(args) -> list[str]:
+    return [f"controller={args.controller_now}", f"thrower={args.thrower}", f"seed={args.seed}",
+            f"trials={args.trials}", "save_trajectories=true", "progress=false",
+            "loop.catch_source=proximity"]
+
+
+def job_overrides(backend: str, dead_time_s: float, sim_actuator: dict) -> list[str]:
+    if backend == "sim":
+        return ["backend=sim", f"backend.actuator.dead_time_s={dead_time_s}"]
+    return ["backend=hardware", "backend.emulated=true", f"backend.emulator.dead_time_s={dead_time_s}",
+            f"backend.emulator.bandwidth_hz={sim_actuator['bandwidth_hz']}", "backend.emulator.damping=1.0",
+            f"backend.emulator.jerk_limit_scale={sim_actuator['jerk_limit_scale']}",
+            f"backend.emulator.acceleration_limit_scale={sim_actuator['acceleration_limit_scale']}",
+            "backend.home_speed_scale=0.5"]  # homing between trials only; the trial is unchanged
+
+
+def run_one(out: Path, backend: str, controller: str, dead_time_s: float, args, sim_actuator: dict) -> None:
+    args.controller_now = controller
+    overrides = common_overrides(args) + job_overrides(backend, dead_time_s, sim_actuator)
+    cfg = compose(config_name="config", overrides=overrides)
+    run = check_config(cfg)
+    run_dir = out / backend / controller / f"dead{round(dead_time_s * 1000):d}ms"
+    identity = {"overrides": {PARITY_KEY: f"{dead_time_s:g}"}, "task_overrides": overrides,
+                "choices": {"controller": controller, "backend": backend, "thrower": args.thrower},
+                "config": OmegaConf.to_container(cfg, resolve=True)}
+    t0 = time.monotonic()
+    print(f"[hw_parity] {backend} {controller} dead time {dead_time_s * 1000:g} ms -> {run_dir}", flush=True)
+    run_job(run, run_dir, identity=identity)
+    print(f"[hw_parity]   done in {time.monotonic() - t0:.0f} s", flush=True)
+
+
+def analyse(out: Path, args) -> dict:
+    from reports.load import load_dirs
+    from reports.tables import parity_table
+
+    data = load_dirs([out / "sim", out / "hardware"])
+    table = parity_table(data.trials)
+    trials = data.trials
+    misses = {}
+    for (backend, ctrl, cond), g in trials.groupby(["backend", "controller", "condition"]):
+        misses[f"{backend}/{ctrl}/{cond}"] = {
+            "trials": len(g), "deadline_misses": int(g["deadline_misses"].sum()),
+            "ticks": int(g["n_ticks"].sum()),
+            "trials_with_a_miss": int((g["deadline_misses"] > 0).sum()),
+            "faults": int((g["outcome"] == "fault").sum()),
+        }
+    result = {
+        "command": "python benchmarks/hw_parity.py " + " ".join(sys.argv[1:]),
+        "out": str(out), "trials_per_cell": args.trials, "thrower": args.thrower, "seed": args.seed,
+        "load_average": os.getloadavg(),
+        "parity": json.loads(table.to_json(orient="records")),
+        "deadline_misses": misses,
+        "problems": data.problems,
+    }
+    RESULT.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(RESULT, json.dumps(result, indent=2, default=float) + "\n")
+    print(table.to_string(index=False))
+    return result
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=Path("/work/runs/d/parity"))
+    ap.add_argument("--trials", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--thrower", default="mechanical")
+    ap.add_argument("--controllers", default="sqp,bgs")
+    ap.add_argument("--dead-times", default="0,0.04", help="s, comma-separated")
+    ap.add_argument("--phase", choices=("all", "sim", "hardware", "analyse"), default="all")
+    args = ap.parse_args()
+    if args.trials < 1:
+        ap.error(f"--trials must be >= 1, got {args.trials}")
+    dead_times = [float(x) for x in args.dead_times.split(",")]
+    if any(not 0.0 <= d <= 0.5 for d in dead_times):
+        ap.error(f"--dead-times must each be in [0, 0.5] s, got {args.dead_times}")
+    silence_third_party_output()
+    register()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        sim_actuator = OmegaConf.to_container(compose(config_name="config", overrides=["backend=sim"]).backend.actuator)
+        backends = {"all": ["sim", "hardware"], "sim": ["sim"], "hardware": ["hardware"], "analyse": []}[args.phase]
+        for backend in backends:
+            for dead in dead_times:
+                for controller in args.controllers.split(","):
+                    run_one(args.out, backend, controller, dead, args, sim_actuator)
+    if args.phase in ("all", "analyse") or (args.out / "sim").is_dir() and (args.out / "hardware").is_dir():
+        analyse(args.out, args)
+
+
+if __name__ == "__main__":
+    main()
