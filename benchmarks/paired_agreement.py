@@ -8,8 +8,11 @@ reachable. Per pair of runs: the catch rate of each with its Clopper–Pearson 9
 whether each rate lies inside the other's interval, the exact McNemar p-value
 (:func:`harness.stats.paired_table`), the share of pairs that agree on the caught flag and on
 the exact outcome kind, and every pair that flips (trial, both outcomes, both closest
-distances), so a flip can be looked at. Writes JSON (default
-``benchmarks/results/convergence.json``) and prints one line per pair of runs.
+distances), so a flip can be looked at. Where both runs saved the flipped trial's trajectory
+(``save_trajectories=true``), the flip also gets where the two runs part (:func:`divergence`):
+whether the commands already differed before the ball first touched the head, and by how much
+the two balls differed then. Writes JSON (default ``benchmarks/results/convergence.json``) and
+prints one line per pair of runs.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.records import read_identity, read_trials
+from harness.protocols import EpisodeTrace
+from harness.records import load_trace, read_identity, read_trials, trace_path
 from harness.stats import clopper_pearson, paired_table, reachable_mask
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,6 +47,54 @@ def _rate(caught: np.ndarray) -> dict:
     return {"n": n, "caught": k, "rate": k / n if n else float("nan"), "ci_low": lo, "ci_high": hi}
 
 
+COMMAND_TOL_RAD = 1e-3  # commands "differ" beyond this (any joint, rad or m for the rail)
+BALL_TOL_M = 1e-3  # balls "differ" beyond this
+
+
+def _first(mask: np.ndarray) -> int | None:
+    hit = np.flatnonzero(mask)
+    return int(hit[0]) if hit.size else None
+
+
+def _first_touch(tr: EpisodeTrace) -> int | None:
+    touched = tr.in_pocket.astype(bool)
+    for extra in (tr.touched_frame, tr.touched_net):
+        if extra is not None:
+            touched = touched | extra.astype(bool)
+    return _first(touched)
+
+
+def divergence(a: EpisodeTrace, b: EpisodeTrace) -> dict:
+    """Where two traces of the same throw part (75 Hz ticks, compared over the common length):
+    the first tick (time, s) at which the joint commands differ by more than
+    :data:`COMMAND_TOL_RAD` and the balls by more than :data:`BALL_TOL_M`; the ball and head
+    position differences at the first touch of the head (either run's, whichever is first)
+    and the largest ball difference before it."""
+    n = min(len(a.t), len(b.t))
+    dq = np.max(np.abs(a.q_cmd[:n] - b.q_cmd[:n]), axis=1)
+    dball = np.linalg.norm(a.ball_pos[:n] - b.ball_pos[:n], axis=1)
+    dhead = np.linalg.norm(a.head_pos[:n] - b.head_pos[:n], axis=1)
+    touches = [i for i in (_first_touch(a), _first_touch(b)) if i is not None and i < n]
+    touch = min(touches) if touches else None
+    cmd_i, ball_i = _first(dq > COMMAND_TOL_RAD), _first(dball > BALL_TOL_M)
+    at = (lambda x, i: float(x[i]) if i is not None else None)  # noqa: E731
+    return {
+        "first_touch_s": at(a.t, touch),
+        "commands_differ_from_s": at(a.t, cmd_i),
+        "balls_differ_from_s": at(a.t, ball_i),
+        "commands_differ_before_touch": bool(cmd_i is not None and (touch is None or cmd_i < touch)),
+        "max_ball_diff_before_touch_m": float(dball[:touch].max()) if touch else None,
+        "ball_diff_at_touch_m": at(dball, touch),
+        "head_diff_at_touch_m": at(dhead, touch),
+        "max_command_diff_before_touch": float(dq[:touch].max()) if touch else None,
+    }
+
+
+def _trace(run_dir: str, trial: int) -> EpisodeTrace | None:
+    path = trace_path(Path(run_dir), trial)
+    return load_trace(path) if path.is_file() else None
+
+
 def compare(run_a: Path, run_b: Path) -> dict:
     """The agreement of two runs on the trials both ran (module docstring)."""
     a, b = _run(run_a), _run(run_b)
@@ -61,6 +113,10 @@ def compare(run_a: Path, run_b: Path) -> dict:
          "closest_distance_m_b": float(fb.loc[(s, t), "closest_distance_m"])}
         for (s, t), x, y in zip(fa.index, ca, cb, strict=True) if x != y
     ]  # fmt: skip
+    for flip in flips:
+        ta, tb = _trace(a["dir"], flip["trial"]), _trace(b["dir"], flip["trial"])
+        if ta is not None and tb is not None:
+            flip["divergence"] = divergence(ta, tb)
     return {
         "controller": str(fa["controller"].iloc[0]) if len(fa) else "",
         "a": {"dir": a["dir"], "overrides": a["overrides"], **ra},
