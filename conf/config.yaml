@@ -19,6 +19,20 @@ sweep_name: sweep       # multirun directory: multirun/<sweep_name>
 predictor:
   model: ballistic      # the controllers' ball predictor: ballistic (paper) | drag
 
+# Sequential stopping, the `stop:` block (harness/sequential.py: anytime-valid confidence
+# sequences, so a run may look after every throw and stop at any time without losing coverage).
+# Off by default; `trials` stays the cap. Run-size keys like `trials`: not in the config hash or
+# the run directory, so a stopped run resumes in place with a larger `trials` or other stop keys.
+# The defaults live in StopConfig (schema: harness/config.py RootSchema.stop); the keys:
+#   stop.halfwidth=0.03     stop once the catch rate's CS is narrower than +-0.03; [0, 0.5), 0 = off
+#   stop.paired=DIR         run dir of another controller on the same throws (or a sweep holding
+#                           exactly one such run): stop once the paired comparison is decided; "" = off
+#   stop.margin=0.05        with paired: also stop once |rate difference| < margin is shown; [0, 1), 0 = off
+#   stop.alpha=0.05         1 - alpha = coverage over every trial count at once; (0, 0.5]
+#   stop.min_trials=0       never stop before this many counted (reachable) throws; >= 0
+#   stop.check_every=1      look every this many finished throws; >= 1
+#   stop.concentration=10   c of the CS's Beta mixture (pseudo-trials); > 0
+
 loop:
   time_limit_s: 1.6
   latency_mode: measured  # measured | modelled (bit-reproducible)
@@ -33,7 +47,8 @@ hydra:
       override_dirname:
         exclude_keys: [controller, thrower, backend, seed, trials, progress, start_trial,
                        save_trajectories, sweep_name, hydra.launcher, hydra/launcher,
-                       hydra.launcher.n_jobs, experiment, +experiment]
+                       hydra.launcher.n_jobs, experiment, +experiment, stop.halfwidth, stop.paired,
+                       stop.margin, stop.alpha, stop.min_trials, stop.check_every, stop.concentration]
   # Run directory: <controller>/<thrower>/<backend>/seed<N>/ + one key=value segment per other
   # override (Hive style: pyarrow/DuckDB read them as columns) + the leaf "run" (resolver
   # overrides_path, harness/sweep.py): no run directory lies inside another. trials/start_trial

@@ -30,6 +30,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from harness import plugins
 from harness.ball import BallParams
 from harness.loop import LoopConfig
+from harness.sequential import StopConfig
 
 
 class ConfigError(ValueError):
@@ -121,6 +122,7 @@ class RootSchema:
     save_trajectories: bool = False
     progress: bool = True
     sweep_name: str = "sweep"
+    stop: Any = field(default_factory=lambda: schema_of(StopConfig)())  # sequential stopping (run-size keys)
 
 
 SCHEMA_GROUP = "_schema"  # private ConfigStore group holding every schema (not a choosable option)
@@ -169,6 +171,7 @@ class RunConfig:
     controller_target: str
     backend_target: str
     config_hash: str
+    stop: StopConfig = StopConfig()  # sequential stopping (harness.sequential); not in the hash
 
 
 def _domain_of(node: DictConfig, group: str) -> Any:
@@ -205,7 +208,7 @@ def file_fingerprint(path: str) -> str:
     return "missing"
 
 
-RUN_SIZE_KEYS = ("trials", "progress", "start_trial", "save_trajectories", "sweep_name", "hydra")
+RUN_SIZE_KEYS = ("trials", "progress", "start_trial", "save_trajectories", "sweep_name", "stop", "hydra")
 
 
 def config_hash(cfg: DictConfig, ignore: tuple[str, ...] = (), fingerprint_checkpoint: bool = True) -> str:
@@ -265,6 +268,7 @@ def validate(cfg: DictConfig) -> RunConfig:
         controller_target=cfg.controller._target_,
         backend_target=cfg.backend._target_,
         config_hash=config_hash(cfg),
+        stop=_domain_of(cfg.stop, "stop") if "stop" in cfg else StopConfig(),
     )
 
 
@@ -273,7 +277,7 @@ def __getattr__(name: str):
     (joblib launcher) looks it up here first, so register on demand."""
     if "Schema" in name:
         register()
-        RootSchema()  # creates the nested LoopConfig schema
+        RootSchema()  # creates the nested LoopConfig and StopConfig schemas
         if name in globals():
             return globals()[name]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

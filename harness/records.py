@@ -68,7 +68,7 @@ TRIALS_FILE = "trials.parquet"
 PART_GLOB = "part-*.parquet"
 JOURNAL_DIR = "_journal"
 JOB_FILE = "_job.json"
-JOB_STATUS = "_status.json"  # {"status": running|complete|failed|interrupted, "finished_trials", ...}
+JOB_STATUS = "_status.json"  # {"status": running|complete|stopped_early|failed|interrupted, "finished_trials", ...}
 SHARD_DIR = "_shards"
 LOCK_DIR = "_locks"
 SUMMARY_CSV = "_summary.csv"
@@ -771,9 +771,10 @@ class RunRecords:
 
     def close(self, status: str | None = None, *, error: str = "", traceback: str = "",
               summarise: Callable[[pd.DataFrame], None] | None = None,
-              lock_timeout_s: float | None = None) -> TrialTable | None:
+              lock_timeout_s: float | None = None, stop: dict | None = None) -> TrialTable | None:
         """Flush, compact, and (with ``status``) write this shard's status, the merged status
-        and (``summarise``) the merged summary, all under the run lock; release the writer."""
+        and (``summarise``) the merged summary, all under the run lock; release the writer.
+        ``stop``: why a "stopped_early" shard stopped (reason, interval), kept in both statuses."""
         if self._closed:
             return None
         self.flush()
@@ -789,7 +790,7 @@ class RunRecords:
                 self._compact(live)
                 table = self._load_or_empty(live)
                 if status is not None:
-                    self._write_status(status, error, traceback, table, others)
+                    self._write_status(status, error, traceback, table, others, stop)
                 if summarise is not None and len(table.frame):
                     summarise(table.frame)
         finally:
@@ -838,13 +839,20 @@ class RunRecords:
         except NoRecords:
             return TrialTable(_frame([]), 0, ())
 
-    def _write_status(self, status: str, error: str, tb: str, table: TrialTable, others: list[dict]) -> None:
+    def _write_status(self, status: str, error: str, tb: str, table: TrialTable, others: list[dict],
+                      stop: dict | None = None) -> None:
         shard = self.trials
         name = "all" if shard is None else f"{shard.start}-{shard.stop}"
         info = {"status": status, "start": None if shard is None else shard.start,
                 "stop": None if shard is None else shard.stop, "error": error, "traceback": tb,
-                "updated": time.strftime("%Y-%m-%dT%H:%M:%S")}
+                "updated": time.strftime("%Y-%m-%dT%H:%M:%S"), **({"stopped_early": stop} if stop else {})}
         atomic_write_text(self.run_dir / SHARD_DIR / f"{name}.json", json.dumps(info, indent=1))
+        if shard is not None:  # an earlier shard inside my range (e.g. a run resumed with more trials) is superseded
+            for p in (self.run_dir / SHARD_DIR).glob("*-*.json"):
+                with contextlib.suppress(ValueError, OSError):
+                    lo, hi = (int(x) for x in p.stem.split("-"))
+                    if p.stem != name and shard.start <= lo and hi <= shard.stop:
+                        p.unlink()
         done = table.trials
         shards = []
         for p in sorted((self.run_dir / SHARD_DIR).glob("*.json")):
@@ -855,13 +863,16 @@ class RunRecords:
                 shards.append(s)
         states = {s["status"] for s in shards}
         merged = ("running" if others or "running" in states else "failed" if "failed" in states
-                  else "interrupted" if "interrupted" in states else "complete")
+                  else "interrupted" if "interrupted" in states
+                  else "stopped_early" if "stopped_early" in states else "complete")
         first_err = next((s for s in shards if s["status"] == merged and s.get("error")), {})
+        stopped = next((s["stopped_early"] for s in shards if s["status"] == "stopped_early"), None)
         atomic_write_text(self.run_dir / JOB_STATUS, json.dumps({
             "status": merged, "finished_trials": len(done), "error": first_err.get("error", ""),
             "traceback": first_err.get("traceback", ""),
             "shards": [{k: s.get(k) for k in ("start", "stop", "status", "error", "updated")} for s in shards],
             "problems": list(table.problems),
+            **({"stopped_early": stopped} if merged == "stopped_early" and stopped else {}),
         }, indent=1))
 
     # -- compaction (under the run lock)

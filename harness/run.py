@@ -29,10 +29,14 @@ from harness.ball import Predictor
 from harness.config import ConfigError, RootSchema, RunConfig, unknown_keys, validate
 from harness.loop import RunIdentity, run_trial
 from harness.quiet import silence_third_party_output
-from harness.records import JOB_STATUS, SUMMARY_CSV, SUMMARY_MD, RunRecords, atomic_write_text  # noqa: F401
+from harness.records import (  # noqa: F401
+    JOB_FILE, JOB_STATUS, SUMMARY_CSV, SUMMARY_MD, RunRecords, RunRefused, atomic_write_text, find_runs,
+    load_trials, read_identity,
+)
 from harness.robot import load_robot
-from harness.stats import format_markdown, summary_table
-from harness.sweep import overrides_path
+from harness.sequential import SequentialStop, StopDecision, outcomes_by_trial
+from harness.stats import format_markdown, reachable_mask, summary_table
+from harness.sweep import clear_refusals, overrides_of, overrides_path, write_refusal
 from harness.throws import make_ledger
 
 log = logging.getLogger("harness.run")  # Hydra: console and the job's <run dir>/_run.log
@@ -46,9 +50,59 @@ class StartupError(RuntimeError):
 
 
 def check_config(cfg) -> RunConfig:
-    """Every key known (no typo'd ``+`` override slips through) and every value in range."""
+    """Every key known (no typo'd ``+`` override slips through), every value in range, and a
+    ``stop.paired`` reference that ran this run's throws."""
     unknown_keys({k: None for k in cfg if k != "hydra"}, [f.name for f in dataclasses.fields(RootSchema)])
-    return validate(cfg)
+    run = validate(cfg)
+    if run.stop.paired:
+        paired_reference(run, make_ledger(run.thrower, run.seed, run.trials, load_robot().workspace(),
+                                          run.ball, start=run.start_trial))
+    return run
+
+
+_LEDGER_COLUMNS = ("release_x", "release_y", "release_z", "release_vx", "release_vy", "release_vz")
+
+
+def _same_throws(frame: pd.DataFrame, ledger) -> int:
+    """How many of ``ledger``'s throws the records ``frame`` ran (0 if any shared trial index
+    holds another throw: another seed, thrower or ball)."""
+    mine = {t.trial: (*t.release_pos, *t.release_vel) for t in ledger}
+    shared = frame[frame["trial"].isin(list(mine))]
+    if not len(shared):
+        return 0
+    theirs = shared[list(_LEDGER_COLUMNS)].to_numpy(float)
+    ours = pd.DataFrame([mine[int(t)] for t in shared["trial"]]).to_numpy(float)
+    return len(shared) if bool((abs(theirs - ours) <= 1e-9 * (1 + abs(ours))).all()) else 0
+
+
+def paired_reference(run: RunConfig, ledger) -> dict[int, bool]:
+    """``stop.paired``'s reference outcomes (trial -> caught, reachable throws): the one run at
+    or below that directory, on this run's backend and of another configuration, that ran
+    this run's throws. ConfigError naming ``stop.paired`` when there is none or several."""
+    where = Path(run.stop.paired)
+    if not where.is_dir():
+        raise ConfigError(f"stop.paired must be the run directory (or sweep) of another controller, "
+                          f"got {run.stop.paired!r}: no such directory")
+    matches: list[tuple[Path, pd.DataFrame]] = []
+    for candidate in find_runs(where):
+        try:
+            identity = read_identity(candidate) or {}
+            frame = load_trials(candidate).frame
+        except (OSError, ValueError):  # no records, a damaged file: not a reference
+            continue
+        if identity.get("config_hash") == run.config_hash:  # this run itself (or a copy)
+            continue
+        if len(frame) and (frame["backend"] == run.backend.name).all() and _same_throws(frame, ledger):
+            matches.append((candidate, frame))
+    if not matches:
+        raise ConfigError(f"stop.paired must hold a finished run of another configuration on backend "
+                          f"{run.backend.name!r} with this run's throws (seed {run.seed}, thrower "
+                          f"{run.thrower.name!r}); none found under {run.stop.paired!r}")
+    if len(matches) > 1:
+        names = ", ".join(str(p) for p, _ in matches[:5])
+        raise ConfigError(f"stop.paired must name one reference run; {len(matches)} runs under "
+                          f"{run.stop.paired!r} ran these throws ({names}): name one run directory")
+    return outcomes_by_trial(matches[0][1])
 
 
 def check_writable(directory: Path) -> None:
@@ -88,15 +142,36 @@ class PreflightCallback(Callback):
         except ConfigError as exc:
             print(f"config error: {exc}", file=sys.stderr)
             raise SystemExit(2) from None
+        clear_refusals(Path(str(config.hydra.sweep.dir)))  # this multirun's refusals only
 
     def on_job_start(self, config, **kwargs) -> None:
         from hydra.types import RunMode
 
         if config.hydra.mode == RunMode.MULTIRUN:
             _hide_multirun_yaml(Path(str(config.hydra.sweep.dir)))
+            try:  # a job with a bad config is listed as failed by the sweep's aggregation
+                check_config(OmegaConf.masked_copy(config, [k for k in config if k != "hydra"]))
+            except ConfigError as exc:
+                _note_refusal(f"config error: {exc}", str(config.controller.get("name", "")))
 
     def on_multirun_end(self, config, **kwargs) -> None:
         _hide_multirun_yaml(Path(str(config.hydra.sweep.dir)))
+
+
+def _note_refusal(message: str, controller: str) -> None:
+    """Inside a Hydra multirun: record that this job was refused (harness.sweep.write_refusal),
+    so the sweep lists it as failed; outside one (a single run, a direct call): nothing."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return
+    hc = HydraConfig.get()
+    sweep_dir, out = Path(hc.sweep.dir), Path(hc.runtime.output_dir)
+    overrides = overrides_of(list(hc.overrides.task), list(hc.job.config.override_dirname.exclude_keys))
+    with contextlib.suppress(OSError, ValueError):  # the refusal itself is also printed
+        write_refusal(sweep_dir, out.resolve().relative_to(sweep_dir.resolve()).as_posix(), message,
+                      controller=controller, overrides=overrides)
 
 
 def _hide_multirun_yaml(sweep_dir: Path) -> None:
@@ -113,13 +188,27 @@ def build_backend(run: RunConfig, robot):
     return get_class(run.backend_target)(cfg=run.backend, ball=run.ball, robot=robot)
 
 
-def write_summary(run_dir: Path, trials: pd.DataFrame) -> str:
-    """The run's summary table (all shards) as ``_summary.csv``/``_summary.md``; returns the markdown."""
+def write_summary(run_dir: Path, trials: pd.DataFrame, note: str = "") -> str:
+    """The run's summary table (all shards) as ``_summary.csv``/``_summary.md``; returns the
+    markdown. ``note``: a line under the table (why a run stopped early)."""
     table = summary_table(trials)
     atomic_write_text(run_dir / SUMMARY_CSV, table.to_csv(index=False))
-    md = format_markdown(table)
+    md = format_markdown(table) + (f"\n\n{note}" if note else "")
     atomic_write_text(run_dir / SUMMARY_MD, md + "\n")
     return md
+
+
+def stop_info(decision: StopDecision) -> dict:
+    """What ``_status.json`` says about a run that stopped early: the reason, the message and
+    the catch rate's anytime-valid interval (and the paired counts, with ``stop.paired``)."""
+    rate = decision.rate
+    info = {"reason": decision.reason, "message": decision.message, "trials": rate.n, "caught": rate.successes,
+            "rate": rate.estimate, "ci_low": rate.lower, "ci_high": rate.upper, "alpha": rate.alpha}
+    if decision.paired is not None:
+        p = decision.paired
+        info["paired"] = {"a_only": p.a_only, "b_only": p.b_only, "pairs": p.n_pairs, "decision": p.decision,
+                          "delta_low": p.delta_lower, "delta_high": p.delta_upper}
+    return info
 
 
 class Stopped(KeyboardInterrupt):
@@ -158,13 +247,21 @@ def run_job(run: RunConfig, run_dir: Path, *, identity: dict | None = None,
     silence_third_party_output()  # also in a launcher's worker process: no JAX INFO lines
     run_dir = Path(run_dir)
     shard = range(run.start_trial, run.start_trial + run.trials)
-    records = RunRecords(run_dir, run.config_hash, trials=shard, identity=identity, batch_trials=batch_trials)
+    robot = load_robot()
+    ledger = make_ledger(run.thrower, run.seed, run.trials, robot.workspace(), run.ball, start=run.start_trial)
+    stopper = SequentialStop(run.stop, paired_reference(run, ledger) if run.stop.paired else None)
+    try:
+        records = RunRecords(run_dir, run.config_hash, trials=shard, identity=identity, batch_trials=batch_trials)
+    except RunRefused as exc:  # nothing written; a sweep lists the job as failed
+        _note_refusal(f"refused: {exc}", run.controller.name)
+        raise
     identity_ = RunIdentity(
         seed=run.seed, controller=run.controller.name, thrower=run.thrower.name,
         backend=run.backend.name, config_hash=run.config_hash, yaw_cmd_deg=float(run.thrower.yaw_deg),
     )
     parent = os.getppid()
     backend = controller = None
+    decision: StopDecision | None = None
     try:
         with _stop_on_sigterm():
             for name, text in (hydra_files or {}).items():
@@ -172,10 +269,16 @@ def run_job(run: RunConfig, run_dir: Path, *, identity: dict | None = None,
             for problem in records.problems:
                 log.warning(problem)
             records.mark("running")
-            robot = load_robot()
-            ledger = make_ledger(run.thrower, run.seed, run.trials, robot.workspace(), run.ball, start=run.start_trial)
             done = records.done()
             todo = [t for t in ledger if t.trial not in done]
+            if run.stop.enabled:  # a resumed run's finished trials of this shard count first
+                finished = records.frame()
+                finished = finished[finished["trial"].isin(list(shard))]
+                stopper.extend(zip(finished["trial"], finished["caught"], reachable_mask(finished)))
+                decision = stopper.decision()
+                if decision.stop and todo:
+                    log.info(f"already decided by the {len(finished)} finished trials: {decision.message}")
+                    todo = []
             predictor = Predictor(model=run.predictor_model, ball=run.ball)
             if todo:
                 try:
@@ -184,7 +287,7 @@ def run_job(run: RunConfig, run_dir: Path, *, identity: dict | None = None,
                 except (ValueError, OSError) as exc:  # bad input files: one line, no traceback
                     raise StartupError(str(exc)) from exc
             skipped = len(ledger) - len(todo)
-            if skipped:
+            if skipped and not (decision and decision.stop):
                 log.info(f"resuming: {skipped} finished trials found in {run_dir}")
             bar = tqdm(
                 todo, desc=f"{identity_.controller}/{identity_.thrower}/{identity_.backend}",
@@ -196,8 +299,16 @@ def run_job(run: RunConfig, run_dir: Path, *, identity: dict | None = None,
                 records.add(record, trace if run.save_trajectories else None)
                 caught += record.caught
                 bar.set_postfix(caught=f"{caught}/{i}")
+                if run.stop.enabled:
+                    stopper.record(record.trial, record.caught,
+                                   counted=record.reachable and record.outcome != "unreachable")
+                    if i % run.stop.check_every == 0 or i == len(todo):
+                        decision = stopper.decision()
+                        if decision.stop:
+                            break
                 if stop_when_orphaned and os.getppid() != parent:
                     raise Stopped("the parent process (the sweep's launcher) is gone")
+            bar.close()
     except BaseException as exc:
         status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
         _close_quietly(controller, backend)
@@ -209,8 +320,11 @@ def run_job(run: RunConfig, run_dir: Path, *, identity: dict | None = None,
         raise
     finally:
         _close_quietly(controller, backend)
+    early = decision is not None and decision.stop and not set(shard) <= records.done()
+    note = f"stopped early ({decision.reason}): {decision.message}" if early else ""
     summary: list[str] = []
-    table = records.close("complete", summarise=lambda df: summary.append(write_summary(run_dir, df)))
+    table = records.close("stopped_early" if early else "complete", stop=stop_info(decision) if early else None,
+                          summarise=lambda df: summary.append(write_summary(run_dir, df, note)))
     log.info(f"{identity_.controller} / {identity_.thrower} / {identity_.backend}  (seed {run.seed}, "
              f"{len(table.frame)} trials, {run_dir})\n" + (summary[0] if summary else "no trials"))
     return table.frame

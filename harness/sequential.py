@@ -231,6 +231,7 @@ class StopConfig:
     margin: float = 0.0  # with ``paired``: also stop once |rate difference| < margin is established; 0 = only a decided sign
     alpha: float = 0.05  # 1 - alpha = coverage of the CS, uniformly over every trial count
     min_trials: int = 0  # never stop before this many counted trials
+    check_every: int = 1  # look every this many finished trials of a run (the CS allows any; fewer looks = less CPU)
     concentration: float = DEFAULT_CONCENTRATION  # c of the CS's Beta(c p, c (1 - p)) mixture (pseudo-trials)
 
     def __post_init__(self) -> None:
@@ -253,6 +254,8 @@ class StopConfig:
             raise bad("concentration", "> 0")
         if isinstance(self.min_trials, bool) or not isinstance(self.min_trials, int) or self.min_trials < 0:
             raise bad("min_trials", "an int >= 0")
+        if isinstance(self.check_every, bool) or not isinstance(self.check_every, int) or self.check_every < 1:
+            raise bad("check_every", "an int >= 1")
         if not isinstance(self.paired, str):
             raise bad("paired", "a run directory path or ''")
 
@@ -323,7 +326,12 @@ class SequentialStop:
             raise ValueError("stop.paired is set: give the reference run's outcomes (trial -> caught)")
 
     def add(self, trial: int, caught: bool, counted: bool = True) -> StopDecision:
-        """Record one finished trial (``counted`` False for an unreachable throw)."""
+        """Record one finished trial (``counted`` False for an unreachable throw) and decide."""
+        self.record(trial, caught, counted)
+        return self.decision()
+
+    def record(self, trial: int, caught: bool, counted: bool = True) -> None:
+        """Count one finished trial without deciding (the run loop decides every ``check_every``)."""
         trial = int(trial)
         if counted and trial not in self._seen:
             caught = bool(caught)
@@ -336,12 +344,11 @@ class SequentialStop:
                 c[2] += caught and not ref
                 c[3] += ref and not caught
                 c[4] += 1
-        return self.decision()
 
     def extend(self, outcomes: Iterable[tuple[int, bool, bool]]) -> StopDecision:
         """``add`` for each (trial, caught, counted), e.g. the finished trials of a resumed run."""
         for trial, caught, counted in outcomes:
-            self.add(trial, caught, counted)
+            self.record(trial, caught, counted)
         return self.decision()
 
     def decision(self) -> StopDecision:

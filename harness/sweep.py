@@ -6,6 +6,12 @@ of every multirun through :class:`harness.sweep_callback.AggregateSweepCallback`
 there, so readers of sweeps never import it). A job that failed or never finished
 still contributes the trials it recorded, and is listed.
 
+A job that stopped early (``stop.*``) is finished, and listed with its reason. A job refused
+before its first trial (a bad config, its run directory locked by another process or holding
+another configuration) writes no records; it leaves a note in ``<sweep>/_refused/``
+(:func:`write_refusal`, cleared when a multirun starts) and is listed as failed: in
+``_sweep_status.json``, as a ``failed`` cell of ``_matrix.csv`` and in ``_summary.md``.
+
 Each job is read from its own run directory only (:func:`harness.records.load_trials`), with
 its overrides from its ``_job.json``: a trial is never counted under a configuration it was not
 run with. Jobs whose tables lag their journal are rebuilt from it and said so in ``problems``.
@@ -19,6 +25,7 @@ inside another.
 from __future__ import annotations
 
 import hashlib
+import json
 import re
 import sys
 from dataclasses import dataclass, field
@@ -39,6 +46,9 @@ from harness.stats import format_markdown, mcnemar_table, summary_table, sweep_t
 
 RUN_LEAF = "run"  # the last segment of every run directory
 SUMMARY_FILES = ("_summary.csv", "_summary.md", "_paired.csv", "_matrix.csv")  # in a sweep directory
+SWEEP_STATUS = "_sweep_status.json"  # in a sweep directory: its status and every job's
+REFUSED_DIR = "_refused"  # in a sweep directory: one note per job refused in the last multirun
+FINISHED = ("complete", "stopped_early")  # job statuses that are not failures
 _MAX_SEGMENT = 200  # bytes; a longer override segment is replaced by its key and a hash
 
 
@@ -51,6 +61,17 @@ class SweepResult:
     matrix: pd.DataFrame = field(default_factory=pd.DataFrame)  # matrix_table
     problems: list[str] = field(default_factory=list)  # refused jobs, damaged files, rebuilt tables
     overrides: dict[str, dict[str, str]] = field(default_factory=dict)  # job -> its overrides
+    jobs: pd.DataFrame = field(default_factory=pd.DataFrame)  # one row per job: job, controller, status, ...
+    stopped: list[tuple[str, str]] = field(default_factory=list)  # (job dir, why) of jobs that stopped early
+
+    @property
+    def status(self) -> str:
+        """The sweep's status: failed if any job failed (or is unreadable), else interrupted,
+        running, stopped_early if any job stopped early, else complete."""
+        states = set(self.jobs["status"]) if len(self.jobs) else set()
+        if states - {*FINISHED, "interrupted", "running"}:
+            return "failed"
+        return next((s for s in ("interrupted", "running", "stopped_early") if s in states), "complete")
 
 
 @dataclass(frozen=True)
@@ -104,29 +125,77 @@ def read_job(job: Path, name: str | None = None) -> JobRecords:
     return JobRecords(job, status, overrides, table, tuple(problems))
 
 
+def write_refusal(sweep_dir: Path, job: str, error: str, *, controller: str, overrides: dict[str, str]) -> None:
+    """Note that the job ``job`` (its run directory relative to ``sweep_dir``) was refused
+    before its first trial, with the ``error`` it printed (``harness.run`` writes these)."""
+    name = hashlib.sha256(job.encode()).hexdigest()[:16] + ".json"
+    atomic_write_text(Path(sweep_dir) / REFUSED_DIR / name, json.dumps(
+        {"job": job, "status": "failed", "error": error, "controller": controller, "overrides": overrides}, indent=1))
+
+
+def clear_refusals(sweep_dir: Path) -> None:
+    """Forget the refusals of an earlier multirun into ``sweep_dir`` (a new one starts)."""
+    for note in (Path(sweep_dir) / REFUSED_DIR).glob("*.json"):
+        note.unlink(missing_ok=True)
+
+
+def read_refusals(sweep_dir: Path) -> list[dict]:
+    """The refusal notes of ``sweep_dir`` (:func:`write_refusal`), sorted by job; unreadable ones skipped."""
+    notes = []
+    for path in sorted((Path(sweep_dir) / REFUSED_DIR).glob("*.json")):
+        try:
+            note = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if isinstance(note, dict) and isinstance(note.get("job"), str):
+            notes.append(note)
+    return sorted(notes, key=lambda n: n["job"])
+
+
 def collect(sweep_dir: Path) -> SweepResult:
     sweep_dir = Path(sweep_dir)
-    frames, incomplete, problems, overrides = [], [], [], {}
+    frames, problems, overrides, stopped = [], [], {}, []
+    jobs: dict[str, dict] = {}
     for job in find_jobs(sweep_dir):
         rel = job.relative_to(sweep_dir).as_posix()
         rec = read_job(job, rel)
         problems += rec.problems
         overrides[rel] = rec.overrides
         status = str(rec.status.get("status", "unknown"))
-        if status != "complete":
-            incomplete.append((rel, status))
-        if rec.table is not None and len(rec.table.frame):
+        n = len(rec.table.frame) if rec.table is not None else 0
+        controller = str(rec.table.frame["controller"].iloc[0]) if n else Path(rel).parts[0]
+        jobs[rel] = {"job": rel, "controller": controller, "status": status, "finished_trials": n,
+                     "error": str(rec.status.get("error", "") or "")}
+        if status == "stopped_early":
+            why = rec.status.get("stopped_early", {})
+            stopped.append((rel, str(why.get("message", "")) if isinstance(why, dict) else ""))
+        if n:
             df = rec.table.frame.copy()
             df.insert(0, "job", rel)
             frames.append(df)
-    if not frames:
+    for note in read_refusals(sweep_dir):  # refused before a trial: its run directory is not its own
+        rel = note["job"]
+        entry = jobs.setdefault(rel, {"job": rel, "controller": str(note.get("controller") or Path(rel).parts[0]),
+                                      "finished_trials": 0})
+        entry.update(status="failed", error=str(note.get("error", "")))
+        overrides.setdefault(rel, {str(k): str(v) for k, v in (note.get("overrides") or {}).items()})
+        problems.append(f"{rel}: {entry['error']}")
+    if not frames and not jobs:
         raise FileNotFoundError(f"no trial records found under {sweep_dir}")
-    trials = pd.concat(frames, ignore_index=True)
+    job_table = pd.DataFrame(list(jobs.values()), columns=["job", "controller", "status", "finished_trials", "error"])
+    job_table = job_table.sort_values("job", ignore_index=True)
+    incomplete = [(j, s) for j, s in zip(job_table["job"], job_table["status"]) if s not in FINISHED]
+    failed = [(j, c) for j, c, s in zip(job_table["job"], job_table["controller"], job_table["status"])
+              if s not in (*FINISHED, "running", "interrupted")]
     by = ["controller", "thrower", "backend", "job"]
-    table = sweep_table(trials, by=by)
-    paired = _paired(trials, overrides)
-    matrix = matrix_table(trials, overrides)
-    return SweepResult(trials, table, paired, incomplete, matrix, problems, overrides)
+    if frames:
+        trials = pd.concat(frames, ignore_index=True)
+        table = sweep_table(trials, by=by)
+        paired = _paired(trials, overrides)
+    else:
+        trials = table = paired = pd.DataFrame()
+    matrix = matrix_table(trials, overrides, failed=failed)
+    return SweepResult(trials, table, paired, incomplete, matrix, problems, overrides, job_table, stopped)
 
 
 def overrides_path(task_overrides, exclude_keys) -> str:
@@ -208,16 +277,26 @@ def _labelled(trials: pd.DataFrame, overrides: dict[str, dict[str, str]]) -> pd.
     return df
 
 
-def matrix_table(trials: pd.DataFrame, overrides: dict[str, dict[str, str]] | None = None) -> pd.DataFrame:
+def matrix_table(trials: pd.DataFrame, overrides: dict[str, dict[str, str]] | None = None,
+                 failed: list[tuple[str, str]] = ()) -> pd.DataFrame:
     """Controller (rows) x condition (columns): ``rate% (ci_low–ci_high) n=N`` per cell, the
-    Clopper–Pearson 95% interval over reachable throws; empty where a pair never ran."""
-    df = _labelled(trials, overrides or {})
+    Clopper–Pearson 95% interval over reachable throws; empty where a pair never ran.
+    ``failed``: (job, controller) of jobs that failed, shown as ``failed`` in their cell (after
+    the rate if other jobs of the cell recorded trials)."""
+    overrides = overrides or {}
     cells: dict[str, dict[str, str]] = {}
-    for (ctrl, cond), g in df.groupby(["controller", "condition"], sort=True):
-        row = summary_table(g).set_index("split").loc["all"]
-        n = int(row["n"])
-        cells.setdefault(ctrl, {})[cond] = (
-            f"{100 * row['rate']:.1f}% ({100 * row['ci_low']:.1f}–{100 * row['ci_high']:.1f}) n={n}" if n else "n=0")
+    if len(trials):
+        df = _labelled(trials, overrides)
+        for (ctrl, cond), g in df.groupby(["controller", "condition"], sort=True):
+            row = summary_table(g).set_index("split").loc["all"]
+            n = int(row["n"])
+            cells.setdefault(ctrl, {})[cond] = (
+                f"{100 * row['rate']:.1f}% ({100 * row['ci_low']:.1f}–{100 * row['ci_high']:.1f}) n={n}" if n else "n=0")
+    for job, controller in failed:
+        ov = overrides.get(job, parse_overrides(job))
+        row = cells.setdefault(controller_label(controller, ov), {})
+        cond = _condition(job, ov)
+        row[cond] = f"{row[cond]}, failed" if row.get(cond) else "failed"
     conditions = sorted({c for row in cells.values() for c in row})
     out = pd.DataFrame([{"controller": c, **{k: cells[c].get(k, "") for k in conditions}} for c in sorted(cells)])
     return out
@@ -232,18 +311,27 @@ def _paired(trials: pd.DataFrame, overrides: dict[str, dict[str, str]] | None = 
 
 
 def aggregate_sweep(sweep_dir: Path) -> SweepResult:
-    """Write ``_summary.csv``/``_summary.md``, ``_paired.csv`` and ``_matrix.csv`` into
-    ``sweep_dir`` (``_``: pyarrow and DuckDB read the directory's tables only)."""
+    """Write ``_summary.csv``/``_summary.md``, ``_paired.csv``, ``_matrix.csv`` and
+    ``_sweep_status.json`` into ``sweep_dir`` (``_``: pyarrow and DuckDB read the directory's
+    tables only)."""
     sweep_dir = Path(sweep_dir)
     res = collect(sweep_dir)
     csv, md, paired, matrix = (sweep_dir / name for name in SUMMARY_FILES)
     atomic_write_text(csv, res.table.to_csv(index=False))
     atomic_write_text(paired, res.paired.to_csv(index=False))
     atomic_write_text(matrix, res.matrix.to_csv(index=False))
+    atomic_write_text(sweep_dir / SWEEP_STATUS, json.dumps(
+        {"status": res.status, "jobs": res.jobs.to_dict("records")}, indent=1))
     parts = ["# Sweep summary", "", "## Catch rate (95% CI), controller x condition", "",
-             format_markdown(res.matrix), "", "## Per job", "", format_markdown(res.table), ""]
+             format_markdown(res.matrix), ""]
+    if len(res.table):
+        parts += ["## Per job", "", format_markdown(res.table), ""]
     if len(res.paired):
         parts += ["## Paired comparisons (exact McNemar, same throws)", "", format_markdown(res.paired), ""]
+    if res.stopped:
+        parts += ["## Jobs stopped early (stop.*)", ""]
+        parts += [f"- `{job}`: {why}" for job, why in res.stopped]
+        parts.append("")
     if res.incomplete:
         parts += ["## Jobs that did not complete", ""]
         parts += [f"- `{job}`: {status}" for job, status in res.incomplete]
@@ -262,8 +350,9 @@ def main(argv: list[str] | None = None) -> int:
     res = aggregate_sweep(Path(argv[0]))
     for p in res.problems:
         print(f"warning: {p}", file=sys.stderr)
-    print(format_markdown(res.table))
-    print()
+    if len(res.table):
+        print(format_markdown(res.table))
+        print()
     print(format_markdown(res.matrix))
     return 0
 

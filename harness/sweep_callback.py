@@ -27,7 +27,8 @@ class AggregateSweepCallback(Callback):
             print(f"sweep aggregation: {exc}", file=sys.stderr)
             raise SystemExit(1) from None
         print(f"\nSweep summary ({sweep_dir}/_summary.md)")
-        print(format_markdown(res.table))
+        if len(res.table):
+            print(format_markdown(res.table))
         print("\nCatch rate (95% CI), controller x condition")
         print(format_markdown(res.matrix))
         for problem in res.problems:
@@ -35,8 +36,9 @@ class AggregateSweepCallback(Callback):
         if len(res.paired):
             print("\nPaired comparisons (exact McNemar)")
             print(format_markdown(res.paired))
-        failed = [(job, status) for job, status in res.incomplete if status != "complete"]
-        if failed:
-            for job, status in failed:
+        for job, why in res.stopped:
+            print(f"job stopped early: {job}: {why}")
+        if res.incomplete:  # failed, refused, interrupted: the sweep exits non-zero
+            for job, status in res.incomplete:
                 print(f"job {status}: {job}", file=sys.stderr)
             raise SystemExit(1)
