@@ -1,5 +1,6 @@
 """controller=hybrid: the switch rule and signals, its config, one switch per trial in
-PyBullet with the switch in the records, and its imports (harness only)."""
+PyBullet with the switch in the records, the cradle's take-over from the policy at the catch,
+and its imports (harness only)."""
 
 from __future__ import annotations
 
@@ -58,6 +59,9 @@ def phase(target: str) -> dict:
 @pytest.mark.parametrize("kwargs, field", [
     ({"switch_rule": "sometimes"}, "controller.switch_rule"),
     ({"switch_time_s": -0.1}, "controller.switch_time_s"),
+    ({"cradle_on": "sometimes"}, "controller.cradle_on"),
+    ({"cradle_lead_s": 0.9}, "controller.cradle_lead_s"),
+    ({"cradle_k_v": 0.0}, "controller.cradle_k_v"),
     ({"intercept": {}}, "controller.intercept"),
     ({"policy": {"_target_": "x.Y", "checkpoint": "other.npz"}}, "controller.policy.checkpoint"),
 ])
@@ -83,7 +87,9 @@ def hybrid_run(*overrides: str):
 
     register()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=["controller=hybrid", "loop.latency_mode=modelled", *overrides])
+        # SQP's planner latency pinned: measured solves on a loaded machine can all be late (no plan, no switch)
+        cfg = compose(config_name="config", overrides=["controller=hybrid", "loop.latency_mode=modelled",
+                                                       "controller.intercept.latency_mode=modelled", *overrides])
     return validate(cfg)
 
 
@@ -115,7 +121,7 @@ def run_trials(run, robot, backend, n=2):
         for throw in [t for t in make_ledger(run.thrower, 0, 6, robot.workspace(), run.ball) if t.reachable][:n]:
             before = len(takeovers)
             record, trace = run_trial(ctrl, backend, throw, robot, run.loop, ident)
-            out.append((record, trace, len(takeovers) - before, ctrl.switch_time_s))
+            out.append((record, trace, len(takeovers) - before, ctrl.switch_time_s, ctrl.cradle_time_s))
     finally:
         ctrl.close()
     return out
@@ -123,11 +129,11 @@ def run_trials(run, robot, backend, n=2):
 
 def test_hybrid_switches_exactly_once_and_records_it(world):
     run, robot, backend = world
-    for record, trace, n_takeovers, switch_t in run_trials(run, robot, backend):
+    for record, trace, n_takeovers, switch_t, _ in run_trials(run, robot, backend):
         assert n_takeovers == 1  # exactly one hand-over per trial
         assert math.isfinite(record.switch_time_s) and record.switch_time_s == switch_t
         assert 0.0 < record.switch_time_s < trace.t[-1]
-        assert record.controller_mode in ("intercept", "policy")
+        assert record.controller_mode in ("intercept", "policy", "cradle")
         counts = json.loads(record.status_counts)
         assert counts["switched"] == 1 and counts["intercept.success"] > 0 and counts["policy.ok"] > 0
         k = int(np.searchsorted(trace.t, record.switch_time_s))
@@ -139,9 +145,26 @@ def test_hybrid_switches_exactly_once_and_records_it(world):
 def test_hybrid_that_never_switches_is_plain_intercept(world):
     _, robot, backend = world
     run = hybrid_run("controller.switch_rule=both", "controller.switch_time_s=0.0", "controller.switch_distance_m=0.0")
-    for record, _, n_takeovers, _ in run_trials(run, robot, backend, n=1):
-        assert n_takeovers == 0 and math.isnan(record.switch_time_s)
-        assert record.controller_mode == "intercept"
+    for record, _, n_takeovers, _, cradle_t in run_trials(run, robot, backend, n=1):
+        assert n_takeovers == 0 and math.isnan(record.switch_time_s) and math.isnan(cradle_t)
+        assert record.controller_mode == "intercept" and "cradle" not in json.loads(record.status_counts)
+
+
+def test_hybrid_cradle_takes_over_from_the_policy_at_the_catch(world):
+    """After the switch the policy drives until the pocket sensor sees the ball (or the predicted
+    closest approach is cradle_lead_s away); then the cradle primitive continues, once, from the
+    policy's command in force; ``cradle_on=never`` leaves the policy in charge to the end."""
+    run, robot, backend = world
+    for record, trace, _, switch_t, cradle_t in run_trials(run, robot, backend):
+        assert trace.proximity.any()  # these throws reach the pocket
+        assert switch_t < cradle_t <= trace.t[np.argmax(trace.proximity)] + 1e-9
+        assert json.loads(record.status_counts)["cradle"] == 1
+        k = int(np.searchsorted(trace.t, cradle_t))
+        assert np.abs(trace.q_cmd[k + 1] - trace.q_cmd[k]).max() < 0.05  # one tick of motion, no jump
+        assert np.abs(trace.qd_cmd[k + 1] - trace.qd_cmd[k]).max() < 1.0  # within one tick's acceleration
+    never = hybrid_run("controller.cradle_on=never")
+    for record, _, n_takeovers, _, cradle_t in run_trials(never, robot, backend, n=1):
+        assert n_takeovers == 1 and math.isnan(cradle_t) and "cradle" not in json.loads(record.status_counts)
 
 
 def test_hybrid_policy_tunable_trains_the_policy_phase_in_place(world):

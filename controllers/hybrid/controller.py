@@ -1,4 +1,5 @@
-"""``HybridController``: SQP drives the intercept, a learned policy the final approach and cradle.
+"""``HybridController``: SQP drives the intercept, a learned policy the final approach, the
+cradling primitive the catch.
 
 The paper's "switch-over" future work (Sec. 6), as a phased controller over existing
 controllers — composition, not a copy:
@@ -7,8 +8,15 @@ controllers — composition, not a copy:
    default) plans and drives from the first tick;
 2. at the **switch** — the first tick at which :func:`should_switch` holds — the **policy** phase
    (``controller.policy``, the BGS policy loaded from ``controller.checkpoint``) takes over with
-   the commanded state in force and the recent joint history (``take_over``), and keeps control
-   until the end of the trial (it cradles). The switch happens at most once per trial.
+   the commanded state in force and the recent joint history (``take_over``). The switch
+   happens at most once per trial;
+3. with ``cradle_on: contact`` (the default) the framework's **cradle** primitive
+   (:mod:`harness.cradle`, the one SQP ends with) takes the policy's commanded state in force
+   when the pocket's proximity sensor first sees the ball or the predicted closest approach is
+   ``cradle_lead_s`` away (servo dead-time pre-compensation), to the end of the trial.
+   ``cradle_on: never`` leaves the cradle to the policy (the design before the credible world:
+   its learned cradle pulled the head away from the ball right after contact and bounced 49
+   of 50 balls out, docs/tuning.md).
 
 Switch signals, computed here from what any controller sees (:func:`switch_signals`): the
 ball estimate, the predictor and the FK of the measured joints give the **time to intercept**
@@ -19,9 +27,10 @@ with ``require_plan`` the intercept phase must have adopted a plan first
 (``stats().failed`` is False). The thresholds are what ``tune=hybrid_switch`` learns.
 
 Records: ``ControllerStats.mode`` is the phase active when the pocket's proximity sensor first
-saw the ball (``intercept`` / ``policy``), else the phase at the end; ``switch_time_s`` the
-hand-over time (nan if it never switched); status counts of both phases are prefixed with
-their phase.
+saw the ball (``intercept`` / ``policy`` / ``cradle``), else the phase at the end;
+``switch_time_s`` the hand-over to the policy (nan if it never switched); status counts of the
+intercept and policy phases are prefixed with their phase, plus ``switched`` and ``cradle``
+(1 when that hand-over happened).
 
 The phases are built through the plugin registry from their config nodes' ``_target_`` (this
 package imports no other plugin).
@@ -39,10 +48,13 @@ import numpy as np
 
 from harness import plugins
 from harness.config import to_domain
+from harness.cradle import Cradle, CradleParams
+from harness.limits import JointLimits
 from harness.protocols import Command, Controller, ControllerStats, Observation
 
 SWITCH_RULES = ("time", "distance", "either", "both")
-PHASES = ("intercept", "policy")
+PHASES = ("intercept", "policy")  # the phases built from config nodes (the cradle is harness.cradle)
+CRADLE_ON = ("contact", "never")
 
 
 class Handover(Protocol):
@@ -99,6 +111,12 @@ def build_phase(node: dict, robot: Any, predictor: Any, where: str) -> Controlle
     return entry.load()(config, robot=robot, predictor=predictor)
 
 
+def cradle_params(config: Any) -> CradleParams:
+    """The hybrid's cradle parameters (``controller.cradle_*``; the YAML takes the intercept's)."""
+    return CradleParams(t_s=config.cradle_t_s, k_v=config.cradle_k_v, k_w=config.cradle_k_w,
+                        v_c=config.cradle_v_c, damping=config.cradle_damping)
+
+
 class HybridController:
     """Implements ``harness.protocols.Controller`` (see the module docstring)."""
 
@@ -112,6 +130,8 @@ class HybridController:
         if not callable(getattr(self.policy, "take_over", None)):
             raise ValueError(f"controller.policy ({type(self.policy).__name__}) cannot take over mid-trial "
                              "(needs take_over(recent, command))")
+        limits = JointLimits.from_robot(robot).with_acceleration_scale(config.cradle_acc_scale)
+        self.cradle = Cradle(robot, cradle_params(config), limits)
         self.last_foreground_s = 0.0
         self._recent: deque[Observation] = deque(maxlen=32)
         self._reset_state()
@@ -119,22 +139,34 @@ class HybridController:
     def _reset_state(self) -> None:
         self.phase = "intercept"
         self.switch_time_s = math.nan
+        self.cradle_time_s = math.nan
         self._last_cmd: Command | None = None
+        self._last_t = math.nan
         self._phase_at_contact = ""
         self._recent.clear()
+        self.cradle.reset()
 
     def reset(self, first: Observation) -> None:
         self._reset_state()
+        self.cradle.params = cradle_params(self.config)  # a tuner may have replaced the config
         self.intercept.reset(first)
         self.policy.reset(first)
+
+    def _signals(self, obs: Observation) -> SwitchSignals:
+        c = self.config
+        head, _ = self.robot.fk(np.asarray(obs.q, float))
+        return switch_signals(obs, head, self.predictor, c.signal_horizon_s, min_measurements=c.min_measurements)
 
     def _switch_now(self, obs: Observation) -> bool:
         c = self.config
         if c.require_plan and self.intercept.stats().failed:
             return False
-        head, _ = self.robot.fk(np.asarray(obs.q, float))
-        sig = switch_signals(obs, head, self.predictor, c.signal_horizon_s, min_measurements=c.min_measurements)
-        return should_switch(sig, c.switch_rule, c.switch_time_s, c.switch_distance_m)
+        return should_switch(self._signals(obs), c.switch_rule, c.switch_time_s, c.switch_distance_m)
+
+    def _cradle_now(self, obs: Observation) -> bool:
+        if self.config.cradle_on == "never":
+            return False
+        return bool(obs.proximity) or self._signals(obs).time_to_intercept_s <= self.config.cradle_lead_s
 
     def act(self, obs: Observation) -> Command:
         t_start = time.perf_counter()
@@ -144,23 +176,35 @@ class HybridController:
             self.policy.take_over(list(self._recent), self._last_cmd)
             self.phase = "policy"
             self.switch_time_s = float(obs.t)
-        active = self.intercept if self.phase == "intercept" else self.policy
+        elif self.phase == "policy" and self._cradle_now(obs):
+            # the policy's last command was the state for this tick: continue from it
+            self.cradle.start(self._last_t, self._last_cmd.q, self._last_cmd.qd)
+            self.phase = "cradle"
+            self.cradle_time_s = float(obs.t)
         t_phase = time.perf_counter()
-        cmd = active.act(obs)
+        if self.phase == "cradle":
+            cmd = self.cradle.advance(float(obs.t))
+            inner = None
+        else:
+            active = self.intercept if self.phase == "intercept" else self.policy
+            cmd = active.act(obs)
+            inner = getattr(active, "last_foreground_s", None)  # a phase simulating a background planner
         phase_wall = time.perf_counter() - t_phase
-        inner = getattr(active, "last_foreground_s", None)  # a phase simulating a background planner
         self.last_foreground_s = (t_phase - t_start) + (phase_wall if inner is None else min(phase_wall, float(inner)))
         self._recent.append(obs)
         self._last_cmd = cmd
+        self._last_t = float(obs.t)
         return cmd
 
     def stats(self) -> ControllerStats:
         a, b = self.intercept.stats(), self.policy.stats()
         counts = {f"intercept.{k}": v for k, v in a.status_counts.items()}
-        if self.phase == "policy":
+        if self.phase != "intercept":
             counts.update({f"policy.{k}": v for k, v in b.status_counts.items()})
             counts["switched"] = 1
-        solve = list(a.solve_times_s) + (list(b.solve_times_s) if self.phase == "policy" else [])
+        if self.phase == "cradle":
+            counts["cradle"] = 1
+        solve = list(a.solve_times_s) + (list(b.solve_times_s) if self.phase != "intercept" else [])
         return ControllerStats(
             solve_times_s=solve, status_counts=counts, mode=self._phase_at_contact or self.phase,
             failed=a.failed and self.phase == "intercept", switch_time_s=self.switch_time_s,

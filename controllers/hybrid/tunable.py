@@ -3,7 +3,7 @@
 * :class:`HybridSwitchTunable` (``tune=hybrid_switch``): each worker builds one
   :class:`HybridController` (its SQP phase compiles or loads its solver once, its policy loads
   once); a candidate only replaces the switch fields of the controller's config (read at every
-  tick). Export: a ``# @package controller`` YAML of the tuned values (``name: hybrid_tuned``).
+  tick): the switch thresholds and the cradle's lead ``cradle_lead_s``. Export: a ``# @package controller`` YAML of the tuned values (``name: hybrid_tuned``).
 * :class:`HybridPolicyTunable` (``tune=hybrid_policy``): the policy phase's own parameters,
   trained where the hybrid uses them — after SQP's hand-over, for the final approach and the
   cradle (the paper's "limits the complexity of the BB policy to just capturing the correct
@@ -32,6 +32,7 @@ from harness.tune.tunable import tuned_yaml
 BOUNDS: dict[str, tuple[float, float, bool]] = {
     "switch_time_s": (0.0, 0.4, False),
     "switch_distance_m": (0.05, 1.5, False),
+    "cradle_lead_s": (0.0, 0.1, False),
 }
 
 
@@ -77,7 +78,8 @@ class HybridSwitchTunable:
     def export(self, path: Path, x: np.ndarray, metadata: dict) -> Path:
         out = Path(path).with_suffix(".yaml")
         atomic_write_text(out, tuned_yaml(f"{self.controller.name}_tuned", self.space().as_dict(x), metadata,
-                                          fixed={"switch_rule": self.controller.switch_rule}))
+                                          fixed={"switch_rule": self.controller.switch_rule,
+                                                 "cradle_on": self.controller.cradle_on}))
         return out
 
     def arrays(self) -> dict[str, np.ndarray]:
