@@ -86,7 +86,8 @@ def _hermite(t0, t1, p0, p1, v0, v1, t):
 
 def true_flight(throw: Throw, ball: BallParams) -> Truth:
     t = np.arange(1, int(round(T_MAX / TRUTH_DT)) + 1) * TRUTH_DT
-    p, v = integrate(throw.p0, throw.v0, throw.spin, t, ball, max_dt=TRUTH_MAX_DT)
+    flight = integrate(throw.p0, throw.v0, throw.spin, t, ball, max_dt=TRUTH_MAX_DT)
+    p, v = flight.position, flight.velocity
     i = int(np.argmax(p[:, 0] < CATCH_X))  # first sample past the plane
     assert i > 0 and p[i, 0] < CATCH_X, "the throw never reaches the catch plane"
     lo, hi = t[i - 1], t[i]
@@ -154,7 +155,7 @@ def catch_point_errors(
                 e = ests[q]
                 if e is None:
                     continue
-                p_hat, _ = pred.predict(e.position, e.velocity, e.stamp, np.array([truth.t_c]))
+                p_hat = pred.predict(e.position, e.velocity, e.stamp, np.array([truth.t_c])).position
                 errs[name][n, k] = float(np.linalg.norm(p_hat[0] - truth.p_c))
     return errs
 

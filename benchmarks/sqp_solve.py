@@ -16,7 +16,7 @@ Problems
     ``trial (P,) int``, ``seq (P,) int`` (0 = a trial's first plan, then increasing),
     ``t0 (P,)``, ``q0 (P, 7)``, ``qd0 (P, 7)``, ``stamp (P,)``, ``ball_p (P, 3)``,
     ``ball_v (P, 3)`` and optionally ``predictor`` ("ballistic" | "drag"). These are exactly the
-    fields of ``controllers.sqp.controller.PlanRequest``. ``--save-problems`` writes the
+    fields of ``controllers.sqp.replanning.PlanRequest``. ``--save-problems`` writes the
     generated set in that format.
 
 Protocol per solver and N
@@ -47,7 +47,7 @@ import os
 import platform
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -57,8 +57,11 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from controllers.sqp.controller import build_planner  # noqa: E402
-from controllers.sqp.problem import N_Q, ProblemSpec, decode, fit_prediction  # noqa: E402
-from controllers.sqp.solver import CatchPlanner, CatchSolver, PlannerOptions, SolverOptions  # noqa: E402
+from controllers.sqp.ball_polynomial import fit_prediction  # noqa: E402
+from controllers.sqp.planner import CatchPlanner, PlannerOptions  # noqa: E402
+from controllers.sqp.parameters import ProblemSpec  # noqa: E402
+from controllers.sqp.solver import SolverOptions  # noqa: E402
+from controllers.sqp.stages import N_Q, decode  # noqa: E402
 from harness.ball import Predictor, ballistic  # noqa: E402
 from harness.protocols import CONTROL_PERIOD_S  # noqa: E402
 from harness.robot import load_robot  # noqa: E402
@@ -166,7 +169,8 @@ def generate(robot, n_trials: int, seed: int) -> ProblemSet:
             if t_obs > 1.2:
                 break
             n_meas = int(t_obs * 125)
-            pb, vb = ballistic(p0, v0, t_obs)
+            flight = ballistic(p0, v0, t_obs)
+            pb, vb = flight.position, flight.velocity
             sig = 1.0 / math.sqrt(max(n_meas, 5) / 5.0)
             p_est = pb + rng.normal(0, 0.006 * sig, 3)
             v_est = vb + rng.normal(0, 0.12 * sig, 3)
@@ -176,10 +180,11 @@ def generate(robot, n_trials: int, seed: int) -> ProblemSet:
             if prev is None:
                 q0, qd0 = home.copy(), np.zeros(N_Q)
             else:
-                q0, qd0 = decode(prev.plan, t0)
+                state = decode(prev.plan, t0)
+                q0, qd0 = state.q, state.qd
             ball = fit_prediction(pred, p_est, v_est, t_obs)
             if prev is None:
-                res, _ = planner.first_plan(q0, qd0, t0, ball)
+                res = planner.first_plan(q0, qd0, t0, ball).best
             else:
                 res = planner.replan(q0, qd0, t0, ball, prev)
             local.append((seq, t0, q0, qd0, t_obs, p_est, v_est))
@@ -214,7 +219,7 @@ def replay(planner: CatchPlanner, ps: ProblemSet, predictor: Predictor) -> dict[
             t_s = time.perf_counter()
             c_s = time.thread_time()
             if prev is None:
-                res, _ = planner.first_plan(ps.q0[i], ps.qd0[i], float(ps.t0[i]), ball)
+                res = planner.first_plan(ps.q0[i], ps.qd0[i], float(ps.t0[i]), ball).best
                 first[i] = True
             else:
                 res = planner.replan(ps.q0[i], ps.qd0[i], float(ps.t0[i]), ball, prev)
@@ -285,10 +290,12 @@ def first_plan_bench(robot, n: int, seed: int, n_stages: int = 1) -> dict:
         p0 = np.array([3.9, rng.uniform(-0.3, 0.3), 0.35])
         v0 = np.array([-rng.uniform(4.2, 4.8), rng.uniform(-0.8, 0.8), rng.uniform(4.9, 5.7)])
         t_obs = 0.1
-        pb, vb = ballistic(p0, v0, t_obs)
+        flight = ballistic(p0, v0, t_obs)
+        pb, vb = flight.position, flight.velocity
         ball = fit_prediction(pred, pb, vb, t_obs)
         t_s, c_s = time.perf_counter(), time.thread_time()
-        best, cands = pl.first_plan(home, np.zeros(N_Q), t_obs + LATENCY_S, ball)
+        multi = pl.first_plan(home, np.zeros(N_Q), t_obs + LATENCY_S, ball)
+        best, cands = multi.best, multi.candidates
         w, c = time.perf_counter() - t_s, time.thread_time() - c_s
         if i < 3:
             continue  # warm-up
@@ -307,10 +314,10 @@ def first_plan_bench(robot, n: int, seed: int, n_stages: int = 1) -> dict:
 
 def decode_time_us(robot) -> dict:
     planner = build_planner(robot, ProblemSpec(n_stages=1), SolverOptions(), PlannerOptions())
-    from controllers.sqp.problem import BallPrediction, ballistic_coefficients
+    from controllers.sqp.ball_polynomial import BallPrediction, ballistic_coefficients
 
     ball = BallPrediction(0.0, ballistic_coefficients(np.array([3.9, 0.1, 0.35]), np.array([-4.5, 0.3, 5.3])))
-    res, _ = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)
+    res = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball).best
     ts = np.random.default_rng(0).uniform(res.plan.t0, res.plan.t_f, 5000)
     out = np.empty(ts.size)
     for i, t in enumerate(ts):

@@ -29,8 +29,15 @@ RUNNER = r"""
 import sys
 import numpy as np
 from harness.robot import load_robot
-from controllers.sqp.problem import CatchProblem, ProblemSpec, BallPrediction, ballistic_coefficients
-from controllers.sqp.solver import CatchSolver, CatchPlanner, PlannerOptions
+try:  # the SQP package after its split into modules
+    from controllers.sqp.ball_polynomial import BallPrediction, ballistic_coefficients
+    from controllers.sqp.parameters import ProblemSpec
+    from controllers.sqp.planner import CatchPlanner, PlannerOptions
+except ImportError:  # a baseline before it
+    from controllers.sqp.problem import ProblemSpec, BallPrediction, ballistic_coefficients
+    from controllers.sqp.solver import CatchPlanner, PlannerOptions
+from controllers.sqp.problem import CatchProblem
+from controllers.sqp.solver import CatchSolver
 robot = load_robot()
 pb = CatchProblem(robot, ProblemSpec())
 planner = CatchPlanner(robot, pb, CatchSolver(pb), PlannerOptions())
@@ -40,7 +47,8 @@ out = []
 for _ in range(int(sys.argv[2])):
     p0 = np.array([3.9, rng.uniform(-0.3, 0.3), 0.35])
     v0 = np.array([-4.6, rng.uniform(-0.3, 0.3), 5.2])
-    res, _ = planner.first_plan(home, np.zeros(7), 0.05, BallPrediction(0.0, ballistic_coefficients(p0, v0)))
+    first = planner.first_plan(home, np.zeros(7), 0.05, BallPrediction(0.0, ballistic_coefficients(p0, v0)))
+    res = first.best if hasattr(first, "best") else first[0]  # MultiStartResult, or a baseline's tuple
     out.append(res.plan.w() if res.plan is not None else np.full(8, np.nan))
 np.save(sys.argv[1], np.array(out))
 """

@@ -10,6 +10,7 @@ defaults:
   - backend: sim
   - ball: lacrosse
   - _self_
+  - override hydra/help: agile_train   # conf/hydra/help/agile_train.yaml: public groups only
 
 seed: 0                 # unused by training (train.seed picks the ledgers)
 progress: true          # a bar over the BGS iterations on stderr (the log lines print above it)

@@ -11,6 +11,7 @@ defaults:
   - ball: lacrosse
   - _self_
   - tune: sqp_cma
+  - override hydra/help: agile_tune   # conf/hydra/help/agile_tune.yaml: public groups only
 
 seed: 0                 # unused by tuning (tune.seed picks the ledgers)
 progress: true          # a bar over the iterations on stderr (the log lines print above it)

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from harness.validation import require_range
+
 
 class _Validated:
     """Frozen config dataclasses validate themselves on construction."""
@@ -25,10 +27,7 @@ class _Validated:
 
 
 def _check_range(key: str, value, lo: float, hi: float, integral: bool = False) -> None:
-    ok_type = isinstance(value, int) if integral else isinstance(value, (int, float))
-    if isinstance(value, bool) or not ok_type or not math.isfinite(value) or not (lo <= value <= hi):
-        kind = "an integer" if integral else "a number"
-        raise ValueError(f"backend.{key} must be {kind} in [{lo}, {hi}], got {value!r}")
+    require_range(f"backend.{key}", value, lo, hi, integral=integral)
 
 
 def _check_port(key: str, value) -> None:

@@ -17,6 +17,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from harness.cli_help import register_help_resolver
 from harness.config import ConfigError, register
 from harness.records import JOB_STATUS, ConfigMismatch, RunRefused, atomic_write_text, read_identity
 from harness.run import StartupError, Stopped, check_config, run_job
@@ -25,6 +26,7 @@ from harness.quiet import silence_third_party_output
 
 silence_third_party_output()  # before register(): the plugins import PyBullet (its banner)
 register()
+register_help_resolver()  # ${public_config_groups:} in conf/hydra/help/agile_catch.yaml
 
 
 def job_identity(cfg: DictConfig, hc) -> dict:

@@ -17,7 +17,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from harness.validation import require_choice, require_range, require_ranges
+
 GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s^2
+
+
+@dataclass(frozen=True)
+class BallPath:
+    """Ball states at a sequence of times: ``position`` (T, 3) m and ``velocity`` (T, 3) m/s
+    (shape (3,) each where a function says it takes a scalar time)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -34,11 +45,9 @@ class AeroVariation:
 
     def __post_init__(self) -> None:
         for key, hi in (("drag_coefficient", 2.0), ("lift_scale", 5.0)):
-            lo_v, hi_v = getattr(self, f"{key}_min"), getattr(self, f"{key}_max")
-            if not (0.0 <= lo_v <= hi_v <= hi):
-                raise ValueError(
-                    f"ball.variation.{key}_min/max must satisfy 0 <= min <= max <= {hi}, got min={lo_v}, max={hi_v}"
-                )
+            lo_v = getattr(self, f"{key}_min")
+            require_range(f"ball.variation.{key}_min", lo_v, 0.0, hi)
+            require_range(f"ball.variation.{key}_max", getattr(self, f"{key}_max"), lo_v, hi)
 
 
 @dataclass(frozen=True)
@@ -56,17 +65,14 @@ class BallParams:
     variation: AeroVariation = field(default_factory=AeroVariation)
 
     def __post_init__(self) -> None:
-        checks = {
-            "mass_kg": (self.mass_kg, 1e-3, 10.0),
-            "radius_m": (self.radius_m, 1e-3, 0.5),
-            "drag_coefficient": (self.drag_coefficient, 0.0, 2.0),
-            "lift_scale": (self.lift_scale, 0.0, 5.0),
-            "air_density": (self.air_density, 0.0, 2.0),
-            "restitution": (self.restitution, 0.0, 1.0),
-        }
-        for key, (value, lo, hi) in checks.items():
-            if not (lo <= value <= hi):
-                raise ValueError(f"ball.{key} must be in [{lo}, {hi}], got {value}")
+        require_ranges("ball", self, {
+            "mass_kg": (1e-3, 10.0),
+            "radius_m": (1e-3, 0.5),
+            "drag_coefficient": (0.0, 2.0),
+            "lift_scale": (0.0, 5.0),
+            "air_density": (0.0, 2.0),
+            "restitution": (0.0, 1.0),
+        })
 
     @property
     def area_m2(self) -> float:
@@ -151,13 +157,14 @@ def acceleration(vel: np.ndarray, spin: np.ndarray, params: BallParams) -> np.nd
     return GRAVITY + aero_force(vel, spin, params) / params.mass_kg
 
 
-def ballistic(p0: np.ndarray, v0: np.ndarray, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form gravity-only flight. ``t`` scalar or (T,); returns p, v of shape (T, 3) or (3,)."""
+def ballistic(p0: np.ndarray, v0: np.ndarray, t: np.ndarray | float) -> BallPath:
+    """Closed-form gravity-only flight from (p0, v0) (3,) at ``t`` s (scalar or (T,)); the path's
+    arrays are (3,) or (T, 3)."""
     t = np.asarray(t, dtype=float)
     tt = t[..., None]
     p = np.asarray(p0) + np.asarray(v0) * tt + 0.5 * GRAVITY * tt**2
     v = np.asarray(v0) + GRAVITY * tt
-    return p, v
+    return BallPath(position=p, velocity=v)
 
 
 def rk4_step(
@@ -183,8 +190,8 @@ def integrate(
     times: np.ndarray,
     params: BallParams,
     max_dt: float = 1.0 / 600.0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities (T, 3) at increasing ``times`` (s, relative to the state at 0).
+) -> BallPath:
+    """The flight's states (T, 3) at increasing ``times`` (T,) s, relative to the state at 0.
 
     RK4 with sub-steps no longer than ``max_dt``.
     """
@@ -205,7 +212,7 @@ def integrate(
             t = target
         out_p[i] = p
         out_v[i] = v
-    return out_p, out_v
+    return BallPath(position=out_p, velocity=out_v)
 
 
 @dataclass(frozen=True)
@@ -221,21 +228,21 @@ class Predictor:
     max_dt: float = 1.0 / 150.0
 
     def __post_init__(self) -> None:
-        if self.model not in ("ballistic", "drag"):
-            raise ValueError(f"predictor.model must be 'ballistic' or 'drag', got {self.model!r}")
+        require_choice("predictor.model", self.model, ("ballistic", "drag"))
 
     def predict(
         self, position: np.ndarray, velocity: np.ndarray, stamp: float, times: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted (p, v), shape (T, 3), at absolute ``times`` (T,) from the state at ``stamp``."""
+    ) -> BallPath:
+        """The predicted path, arrays (T, 3), at absolute ``times`` (T,) s (a scalar is one time)
+        from the state (``position`` m, ``velocity`` m/s, (3,)) at ``stamp`` s."""
         times = np.atleast_1d(np.asarray(times, dtype=float))
         rel = times - stamp
         if self.model == "ballistic":
             return ballistic(position, velocity, rel)
         order = np.argsort(rel)
-        p, v = integrate(position, velocity, np.zeros(3), np.maximum(rel[order], 0.0), self.ball, self.max_dt)
-        out_p = np.empty_like(p)
-        out_v = np.empty_like(v)
-        out_p[order] = p
-        out_v[order] = v
-        return out_p, out_v
+        path = integrate(position, velocity, np.zeros(3), np.maximum(rel[order], 0.0), self.ball, self.max_dt)
+        out_p = np.empty_like(path.position)
+        out_v = np.empty_like(path.velocity)
+        out_p[order] = path.position
+        out_v[order] = path.velocity
+        return BallPath(position=out_p, velocity=out_v)

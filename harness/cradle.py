@@ -40,6 +40,7 @@ import numpy as np
 
 from harness.limits import JointLimits
 from harness.protocols import CONTROL_PERIOD_S, Command
+from harness.validation import require_range
 
 E3 = np.array([0.0, 0.0, 1.0])
 
@@ -55,20 +56,26 @@ class CradleParams:
     damping: float  # DLS damping mu (m/s | rad/s scale)
 
     def __post_init__(self) -> None:
-        if not self.t_s > 0:
-            raise ValueError(f"cradle t_s must be > 0 s, got {self.t_s}")
-        if not (self.k_v > 0 and self.k_w > 0):
-            raise ValueError(f"cradle k_v and k_w must be > 0 1/s, got {self.k_v}, {self.k_w}")
-        if not self.damping >= 0:
-            raise ValueError(f"cradle damping must be >= 0, got {self.damping}")
+        for name in ("t_s", "k_v", "k_w"):
+            require_range(f"cradle.{name}", getattr(self, name), lo=0.0, lo_open=True)
+        require_range("cradle.v_c", self.v_c)
+        require_range("cradle.damping", self.damping, lo=0.0)
 
 
-def desired_twist(y_h: np.ndarray, t: float, t_f: float, params: CradleParams) -> tuple[np.ndarray, np.ndarray]:
-    """(v_d (3,) m/s, w_d (3,) rad/s) of the paper at time t (s) for head y axis y_h (world)."""
+@dataclass(frozen=True)
+class Twist:
+    """The head's desired twist in the world frame: ``linear`` (3,) m/s, ``angular`` (3,) rad/s."""
+
+    linear: np.ndarray
+    angular: np.ndarray
+
+
+def desired_twist(y_h: np.ndarray, t: float, t_f: float, params: CradleParams) -> Twist:
+    """The paper's (v_d, w_d) at time t (s) for the head's y axis y_h (3,) (world)."""
     nu = min(max((t - t_f) / params.t_s, 0.0), 1.0)
     v_d = params.v_c * (1.0 - nu) * math.cos(math.pi * nu) * y_h
     w_d = -math.pi * np.cross(y_h, E3)
-    return v_d, w_d
+    return Twist(linear=v_d, angular=w_d)
 
 
 def cradle_step(
@@ -95,11 +102,11 @@ def cradle_step(
     y_h = R[:, 1]
     v_h = J[:3] @ qd
     w_h = J[3:] @ qd
-    v_d, w_d = desired_twist(y_h, t, t_f, params)
+    target = desired_twist(y_h, t, t_f, params)
     a_v = min(dt * params.k_v, 1.0)  # Euler step, never overshooting the target twist
     a_w = min(dt * params.k_w, 1.0)
-    v_new = v_h + a_v * (v_d - v_h)
-    w_new = w_h + a_w * (w_d - w_h)
+    v_new = v_h + a_v * (target.linear - v_h)
+    w_new = w_h + a_w * (target.angular - w_h)
     twist = np.concatenate([v_new, w_new])
     mu2 = params.damping**2
     qd_plus = J.T @ np.linalg.solve(J @ J.T + mu2 * np.eye(6), twist)

@@ -67,7 +67,7 @@ def _clip(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
 class InputAssembler:
     """Per-trial state (the joint history) behind :meth:`assemble`; the maths is fixed at init.
 
-    ``predictor`` needs ``predict(position, velocity, stamp, times) -> (p (n, 3), v (n, 3))``
+    ``predictor`` needs ``predict(position, velocity, stamp, times) -> BallPath`` ((n, 3) arrays)
     (``harness.ball.Predictor``); ``offsets_s`` (n_pred,) are the prediction times relative to
     the observation time (s).
     """
@@ -96,7 +96,8 @@ class InputAssembler:
         ball = obs.ball
         if ball is None:
             return PolicyInputs(joints, self._ball_none, tracking=False)
-        p, v = self.predictor.predict(ball.position, ball.velocity, ball.stamp, obs.t + self.offsets_s)
+        flight = self.predictor.predict(ball.position, ball.velocity, ball.stamp, obs.t + self.offsets_s)
+        p, v = flight.position, flight.velocity
         rows = self._rows
         rows[:, :3] = p
         rows[:, 3:] = v

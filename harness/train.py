@@ -294,6 +294,10 @@ def _main() -> None:
     import hydra
     from hydra.core.hydra_config import HydraConfig
 
+    from harness.cli_help import register_help_resolver
+
+    register_help_resolver()  # ${public_config_groups:} in conf/hydra/help/agile_train.yaml
+
     @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
     def main(cfg: DictConfig) -> None:
         try:

@@ -48,6 +48,7 @@ from harness.protocols import (
 )
 from harness.robot import load_robot
 from harness.throws import trial_rng
+from harness.validation import require_range
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
@@ -101,30 +102,16 @@ class SimConfig:
                 f"backend.physics_rate_hz must be a positive whole multiple of the "
                 f"{CONTROL_RATE_HZ:g} Hz control rate (e.g. 600, 900), got {self.physics_rate_hz}"
             )
-        if self.physics_rate_hz > 10_000:
-            raise ValueError(f"backend.physics_rate_hz must be <= 10000, got {self.physics_rate_hz}")
-        if not (0.0 <= self.pd_delay_s <= 0.2):
-            raise ValueError(f"backend.pd_delay_s must be in [0, 0.2] s, got {self.pd_delay_s}")
-        for key in ("position_gain", "velocity_gain"):
-            v = getattr(self, key)
-            if not (0.0 < v <= 10.0):
-                raise ValueError(f"backend.{key} must be in (0, 10], got {v}")
-        if not (0.0 < self.torque_scale <= 10.0):
-            raise ValueError(f"backend.torque_scale must be in (0, 10], got {self.torque_scale}")
-        lo, hi = self.pocket_restitution_min, self.pocket_restitution_max
-        if not (0.0 <= lo <= hi <= 1.0):
-            raise ValueError(
-                "backend.pocket_restitution_min/max must satisfy 0 <= min <= max <= 1, "
-                f"got min={lo}, max={hi}"
-            )
+        require_range("backend.physics_rate_hz", self.physics_rate_hz, hi=10_000)
+        require_range("backend.pd_delay_s", self.pd_delay_s, 0.0, 0.2)
+        for key in ("position_gain", "velocity_gain", "torque_scale"):
+            require_range(f"backend.{key}", getattr(self, key), 0.0, 10.0, lo_open=True)
+        require_range("backend.pocket_restitution_min", self.pocket_restitution_min, 0.0, 1.0)
+        require_range("backend.pocket_restitution_max", self.pocket_restitution_max, self.pocket_restitution_min, 1.0)
         for key in ("pocket_friction", "rolling_friction", "arm_restitution"):
-            v = getattr(self, key)
-            if not (0.0 <= v <= 2.0):
-                raise ValueError(f"backend.{key} must be in [0, 2], got {v}")
-        if not (1 <= self.solver_iterations <= 500):
-            raise ValueError(f"backend.solver_iterations must be in [1, 500], got {self.solver_iterations}")
-        if not (0.0 <= self.drag_scale <= 5.0):
-            raise ValueError(f"backend.drag_scale must be in [0, 5], got {self.drag_scale}")
+            require_range(f"backend.{key}", getattr(self, key), 0.0, 2.0)
+        require_range("backend.solver_iterations", self.solver_iterations, 1, 500)
+        require_range("backend.drag_scale", self.drag_scale, 0.0, 5.0)
 
 
 class PyBulletBackend:

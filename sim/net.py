@@ -72,6 +72,7 @@ import pybullet as p
 import yaml
 
 from harness.ball import GRAVITY
+from harness.validation import require_choice, require_ranges
 
 NET_MODELS = ("rigid", "mesh")
 FRAME_BOXES = ("scoop", "throat", "sidewall_left", "sidewall_right")  # collision names in the URDF
@@ -104,8 +105,7 @@ class NetConfig:
         self.validate()
 
     def validate(self) -> None:
-        if self.model not in NET_MODELS:
-            raise ValueError(f"backend.net.model must be one of {list(NET_MODELS)}, got {self.model!r}")
+        require_choice("backend.net.model", self.model, NET_MODELS)
         ranges = {
             "stiffness_n_per_m": (1.0, 1e6),
             "stiffening_per_m2": (0.0, 1e6),
@@ -120,10 +120,7 @@ class NetConfig:
             "frame_friction": (0.0, 2.0),
             "substep_hz": (600.0, 100_000.0),
         }
-        for key, (lo, hi) in ranges.items():
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"backend.net.{key} must be in [{lo:g}, {hi:g}], got {v!r}")
+        require_ranges("backend.net", self, ranges)
 
 
 @dataclass(frozen=True)

@@ -35,16 +35,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from harness.validation import require_choice, require_ranges
+
 JOINT_SENSOR_MODELS = ("ideal", "encoder")
 PROXIMITY_MODELS = ("truth", "sensor")
 _EPS_T = 1e-9
 
 
 def _check_ranges(prefix: str, obj, ranges: dict[str, tuple[float, float]]) -> None:
-    for key, (lo, hi) in ranges.items():
-        v = getattr(obj, key)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-            raise ValueError(f"{prefix}.{key} must be in [{lo}, {hi}], got {v}")
+    require_ranges(prefix, obj, ranges)
 
 
 @dataclass(frozen=True)
@@ -62,8 +61,7 @@ class JointSensorConfig:
         self.validate()
 
     def validate(self) -> None:
-        if self.model not in JOINT_SENSOR_MODELS:
-            raise ValueError(f"backend.joint_sensor.model must be one of {list(JOINT_SENSOR_MODELS)}, got {self.model!r}")
+        require_choice("backend.joint_sensor.model", self.model, JOINT_SENSOR_MODELS)
         _check_ranges("backend.joint_sensor", self, {
             "period_s": (1e-4, 0.1), "latency_s": (0.0, 0.5),
             "position_sigma": (0.0, 0.01), "velocity_sigma": (0.0, 1.0),
@@ -83,8 +81,7 @@ class ProximityConfig:
         self.validate()
 
     def validate(self) -> None:
-        if self.model not in PROXIMITY_MODELS:
-            raise ValueError(f"backend.proximity.model must be one of {list(PROXIMITY_MODELS)}, got {self.model!r}")
+        require_choice("backend.proximity.model", self.model, PROXIMITY_MODELS)
         _check_ranges("backend.proximity", self, {
             "rate_hz": (1.0, 100_000.0), "latency_s": (0.0, 0.5), "false_negative_prob": (0.0, 1.0),
         })

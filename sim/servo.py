@@ -50,6 +50,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from harness.validation import require_choice, require_ranges
+
 ACTUATOR_MODELS = ("pd", "servo")
 _EPS_T = 1e-9  # s, tolerance when comparing event times with the tick grid
 _ON_MODEL = 1e-7  # rad | m (and per s): the joint is "on" the loop's motion within this
@@ -76,8 +78,7 @@ class ActuatorConfig:
         self.validate()
 
     def validate(self) -> None:
-        if self.model not in ACTUATOR_MODELS:
-            raise ValueError(f"backend.actuator.model must be one of {list(ACTUATOR_MODELS)}, got {self.model!r}")
+        require_choice("backend.actuator.model", self.model, ACTUATOR_MODELS)
         ranges = {
             "dead_time_s": (0.0, 0.5),
             "bandwidth_hz": (0.1, 200.0),
@@ -87,10 +88,7 @@ class ActuatorConfig:
             "jerk_limit_scale": (0.01, 1000.0),
             "contact_mass_scale": (1.0, 10_000.0),
         }
-        for key, (lo, hi) in ranges.items():
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-                raise ValueError(f"backend.actuator.{key} must be in [{lo}, {hi}], got {v}")
+        require_ranges("backend.actuator", self, ranges)
 
 
 @dataclass(frozen=True)

@@ -51,6 +51,7 @@ import numpy as np
 from harness.ball import BallParams
 from harness.estimation import FILTER_MODELS, BallKalmanFilter, FilterConfig, Measurement, StereoNoiseModel
 from harness.protocols import BallEstimate
+from harness.validation import require_choice, require_range
 from sim.net import NetConfig, PocketGeometry, rest_surface
 
 _MIN_DEPTH_M = 0.1  # a ball nearer than this to the rig plane (or behind it) is out of view
@@ -125,24 +126,11 @@ class PerceptionConfig:
                     raise ValueError(f"perception.{f.name} must be a bool, got {value!r}")
                 continue
             if f.name == "filter_model":
-                if value not in FILTER_MODELS:
-                    raise ValueError(f"perception.filter_model must be one of {list(FILTER_MODELS)}, got {value!r}")
+                require_choice("perception.filter_model", value, FILTER_MODELS)
                 continue
             lo, hi, lo_open = ranges[f.name]
             integral = f.name in ("init_frames", "max_rejects")
-            ok_type = (
-                isinstance(value, int) and not isinstance(value, bool)
-                if integral
-                else isinstance(value, (int, float)) and not isinstance(value, bool)
-            )
-            lo_s = "(" if lo_open else "["
-            if not ok_type or not math.isfinite(value) or not (
-                (lo < value if lo_open else lo <= value) and value <= hi
-            ):
-                kind = "an integer" if integral else "a number"
-                raise ValueError(
-                    f"perception.{f.name} must be {kind} in {lo_s}{lo}, {hi}], got {value!r}"
-                )
+            require_range(f"perception.{f.name}", value, lo, hi, lo_open=lo_open, integral=integral)
 
 
     def make_filter(self, ball: BallParams) -> BallKalmanFilter:

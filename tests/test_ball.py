@@ -46,18 +46,22 @@ def _scipy_flight(p0, v0, spin, times, params):
 
 def test_integrate_without_aero_is_the_closed_form():
     vacuum = replace(LACROSSE, drag_coefficient=0.0, lift_scale=0.0)
-    p, v = integrate(P0, V0, BACKSPIN_10HZ, TIMES, vacuum)
-    pb, vb = ballistic(P0, V0, TIMES)
+    flight = integrate(P0, V0, BACKSPIN_10HZ, TIMES, vacuum)
+    p, v = flight.position, flight.velocity
+    flight = ballistic(P0, V0, TIMES)
+    pb, vb = flight.position, flight.velocity
     np.testing.assert_allclose(p, pb, rtol=0, atol=1e-9)
     np.testing.assert_allclose(v, vb, rtol=0, atol=1e-9)
 
 
 def test_ballistic_closed_form_values_and_shapes():
-    p, v = ballistic(P0, V0, 0.5)
+    flight = ballistic(P0, V0, 0.5)
+    p, v = flight.position, flight.velocity
     assert p.shape == (3,) and v.shape == (3,)
     np.testing.assert_allclose(p, P0 + 0.5 * V0 + 0.5 * GRAVITY * 0.25)
     np.testing.assert_allclose(v, V0 + 0.5 * GRAVITY)
-    p, v = ballistic(P0, V0, TIMES)
+    flight = ballistic(P0, V0, TIMES)
+    p, v = flight.position, flight.velocity
     assert p.shape == (len(TIMES), 3) and v.shape == (len(TIMES), 3)
     np.testing.assert_array_equal(p[0], P0)
 
@@ -68,7 +72,8 @@ def test_ballistic_closed_form_values_and_shapes():
 @pytest.mark.parametrize("params", [LACROSSE, TENNIS], ids=lambda b: b.name)
 def test_integrate_with_drag_and_spin_matches_scipy(params):
     spin = np.array([3.0, 2 * np.pi * 8.0, -5.0])
-    p, v = integrate(P0, V0, spin, TIMES, params)
+    flight = integrate(P0, V0, spin, TIMES, params)
+    p, v = flight.position, flight.velocity
     ps, vs = _scipy_flight(P0, V0, spin, TIMES, params)
     assert np.max(np.linalg.norm(p - ps, axis=1)) < 1e-6
     assert np.max(np.linalg.norm(v - vs, axis=1)) < 1e-5
@@ -77,12 +82,14 @@ def test_integrate_with_drag_and_spin_matches_scipy(params):
 def test_integrate_arbitrary_time_grid():
     # uneven times, a repeated time, a first time > 0: the same as integrating the fine grid
     times = np.array([0.013, 0.2, 0.2, 0.2 + 1e-15, 0.51, 0.9])
-    p, v = integrate(P0, V0, BACKSPIN_10HZ, times, LACROSSE)
+    flight = integrate(P0, V0, BACKSPIN_10HZ, times, LACROSSE)
+    p, v = flight.position, flight.velocity
     grid = np.array([0.0, 0.013, 0.2, 0.51, 0.9])
     ps, _ = _scipy_flight(P0, V0, BACKSPIN_10HZ, grid, LACROSSE)
     np.testing.assert_allclose(p, ps[[1, 2, 2, 2, 3, 4]], atol=1e-6)
     np.testing.assert_array_equal(p[1], p[2])
-    p0, v0 = integrate(P0, V0, BACKSPIN_10HZ, np.array([0.0]), LACROSSE)
+    flight = integrate(P0, V0, BACKSPIN_10HZ, np.array([0.0]), LACROSSE)
+    p0, v0 = flight.position, flight.velocity
     np.testing.assert_array_equal(p0[0], P0)
     np.testing.assert_array_equal(v0[0], V0)
 
@@ -95,8 +102,8 @@ def test_integrate_tiny_positive_span_does_not_divide_by_zero():
     times = np.array([1e-17, 0.1, 0.1 + 1e-16])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        p, _ = integrate(P0, V0, BACKSPIN_10HZ, times, LACROSSE)
-        p2, _ = integrate(P0, V0, BACKSPIN_10HZ, [1e-17, 0.1], LACROSSE)
+        p = integrate(P0, V0, BACKSPIN_10HZ, times, LACROSSE).position
+        p2 = integrate(P0, V0, BACKSPIN_10HZ, [1e-17, 0.1], LACROSSE).position
     assert np.all(np.isfinite(p)) and np.all(np.isfinite(p2))
     np.testing.assert_allclose(p[1], p[2], atol=1e-12)
 
@@ -119,11 +126,13 @@ def test_predictor_ballistic_is_the_closed_form_at_absolute_times():
     pred = Predictor("ballistic")
     stamp = 0.3
     times = stamp + np.array([0.0, 0.1, 0.45])
-    p, v = pred.predict(P0, V0, stamp, times)
-    pb, vb = ballistic(P0, V0, times - stamp)
+    flight = pred.predict(P0, V0, stamp, times)
+    p, v = flight.position, flight.velocity
+    flight = ballistic(P0, V0, times - stamp)
+    pb, vb = flight.position, flight.velocity
     np.testing.assert_allclose(p, pb, atol=1e-12)
     np.testing.assert_allclose(v, vb, atol=1e-12)
-    p1, _ = pred.predict(P0, V0, stamp, stamp + 0.2)  # scalar time -> (1, 3)
+    p1 = pred.predict(P0, V0, stamp, stamp + 0.2).position  # scalar time -> (1, 3)
     assert p1.shape == (1, 3)
 
 
@@ -131,7 +140,8 @@ def test_predictor_drag_matches_scipy_without_spin_and_keeps_the_query_order():
     pred = Predictor("drag", ball=LACROSSE)
     stamp = 1.25
     rel = np.array([0.6, 0.05, 0.3, 0.0, 0.6])  # unsorted, repeated
-    p, v = pred.predict(P0, V0, stamp, stamp + rel)
+    flight = pred.predict(P0, V0, stamp, stamp + rel)
+    p, v = flight.position, flight.velocity
     grid = np.unique(rel)
     ps, vs = _scipy_flight(P0, V0, np.zeros(3), grid, LACROSSE)
     idx = np.searchsorted(grid, rel)
@@ -143,8 +153,8 @@ def test_predictor_drag_matches_scipy_without_spin_and_keeps_the_query_order():
 def test_predictor_drag_differs_from_ballistic_by_the_drag_effect():
     stamp = 0.0
     t = np.array([0.85])
-    pd, _ = Predictor("drag").predict(P0, V0, stamp, t)
-    pb, _ = Predictor("ballistic").predict(P0, V0, stamp, t)
+    pd = Predictor("drag").predict(P0, V0, stamp, t).position
+    pb = Predictor("ballistic").predict(P0, V0, stamp, t).position
     gap = np.linalg.norm(pd - pb)
     assert 0.02 < gap < 0.15  # metres: drag matters at the catch, but is a correction
 
@@ -160,11 +170,11 @@ def test_predictor_rejects_unknown_model():
 def _plane_crossing(params, spin=np.zeros(3)):
     """(time, height) where the paper's 0.87 s / 4.5 m/s flight crosses x = 0, and gravity-only."""
     t = np.arange(0.0, 1.1, 4e-3)  # linear interpolation error ~ g dt^2 / 8 = 20 um
-    p, _ = integrate(P0, V0, spin, t, params)
+    p = integrate(P0, V0, spin, t, params).position
     tc = np.interp(0.0, -p[:, 0], t)
     zc = np.interp(tc, t, p[:, 2])
     tg = P0[0] / -V0[0]
-    zg = ballistic(P0, V0, tg)[0][2]
+    zg = ballistic(P0, V0, tg).position[2]
     return tc, zc, tg, zg
 
 
@@ -307,5 +317,5 @@ def test_trial_ball_draws_replay_differ_and_stay_in_the_spread():
     assert all((d.mass_kg, d.radius_m, d.restitution) == (0.145, 0.0318, 0.80) for d in draws)
     fixed = replace(LACROSSE, variation=AeroVariation(0.48, 0.48, 1.0, 1.0))
     assert draw_trial_ball(fixed, np.random.default_rng(1)).drag_coefficient == 0.48
-    with pytest.raises(ValueError, match="ball.variation.drag_coefficient_min/max"):
+    with pytest.raises(ValueError, match=r"ball\.variation\.drag_coefficient_max must be in \[0\.6, 2\], got 0\.5"):
         AeroVariation(drag_coefficient_min=0.6, drag_coefficient_max=0.5)

@@ -115,7 +115,8 @@ def _manual_velocity(theta, n: nz.Normaliser, hist: np.ndarray, obs: Observation
         ball_n = np.zeros((ARCH.n_pred, 6))
     else:
         times = obs.t + np.linspace(0.0, ARCH.pred_horizon_s, ARCH.n_pred)
-        p, v = PRED.predict(obs.ball.position, obs.ball.velocity, obs.ball.stamp, times)
+        flight = PRED.predict(obs.ball.position, obs.ball.velocity, obs.ball.stamp, times)
+        p, v = flight.position, flight.velocity
         ball_n = nz.normalise(np.concatenate([p, v], axis=1), mb, sb, ARCH.obs_clip)
     out = _apply(params_from_flat(theta, ARCH), hist_n.astype(np.float32), ball_n.astype(np.float32), (ROBOT.qd_max * ARCH.qd_scale).astype(np.float32))
     return np.asarray(out, float)

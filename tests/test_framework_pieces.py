@@ -74,7 +74,8 @@ def test_input_assembler_history_ball_image_and_normalisation():
     assert x.tracking
     hist = np.vstack([q0, *qs])  # oldest row first: q0 (from reset), then the three pushed
     np.testing.assert_allclose(x.joints, np.clip((hist - sc.mean_joints) / sc.std_joints, -5, 5).ravel())
-    p, v = pred.predict(ball.position, ball.velocity, ball.stamp, 3 * DT + offsets)
+    flight = pred.predict(ball.position, ball.velocity, ball.stamp, 3 * DT + offsets)
+    p, v = flight.position, flight.velocity
     rows = np.concatenate([p, v], axis=1)
     np.testing.assert_allclose(x.ball, np.clip((rows - sc.mean_ball) / sc.std_ball, -5, 5).ravel())
     with pytest.raises(ValueError, match="stds must be > 0"):
@@ -92,7 +93,7 @@ def test_cradle_is_usable_on_its_own_and_validates_its_parameters():
     assert cradle.active and isinstance(cmd, Command) and cmd.q.shape == (7,)
     cradle.reset()
     assert not cradle.active
-    with pytest.raises(ValueError, match="t_s must be > 0"):
+    with pytest.raises(ValueError, match=r"cradle\.t_s must be > 0, got 0\.0"):
         CradleParams(t_s=0.0, k_v=20.0, k_w=20.0, v_c=0.5, damping=0.05)
-    with pytest.raises(ValueError, match="k_v and k_w"):
+    with pytest.raises(ValueError, match=r"cradle\.k_v must be > 0, got -1\.0"):
         CradleParams(t_s=0.3, k_v=-1.0, k_w=20.0, v_c=0.5, damping=0.05)

@@ -50,17 +50,18 @@ class Flight:
 
 def flight(p0=P0, v0=V0, spin=SPIN, t_max=1.1) -> Flight:
     t = np.arange(1, int(round(t_max * RATE)) + 1) * DT
-    p, v = integrate(p0, v0, spin, t, LACROSSE, max_dt=DT / 2)
+    ball_path = integrate(p0, v0, spin, t, LACROSSE, max_dt=DT / 2)
+    p, v = ball_path.position, ball_path.velocity
     i = int(np.argmax(p[:, 0] < CATCH_X))
     assert i > 0
     # refine the crossing by integrating from the frame before it (secant on x)
     lo, hi = t[i - 1], t[i]
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        pm, _ = integrate(p[i - 1], v[i - 1], spin, [mid - t[i - 1]], LACROSSE, max_dt=DT / 2)
+        pm = integrate(p[i - 1], v[i - 1], spin, [mid - t[i - 1]], LACROSSE, max_dt=DT / 2).position
         lo, hi = (mid, hi) if pm[0, 0] > CATCH_X else (lo, mid)
     t_c = 0.5 * (lo + hi)
-    p_c, _ = integrate(p[i - 1], v[i - 1], spin, [t_c - t[i - 1]], LACROSSE, max_dt=DT / 2)
+    p_c = integrate(p[i - 1], v[i - 1], spin, [t_c - t[i - 1]], LACROSSE, max_dt=DT / 2).position
     return Flight(t, p, v, t_c, p_c[0])
 
 
@@ -100,7 +101,7 @@ def catch_error(per: StereoPerception, pred: Predictor, fl: Flight, delta: float
     t_q = fl.t_c - delta
     drive(per, fl, t_q, rng_seed=seed)
     est = per.estimate(t_q)
-    p_hat, _ = pred.predict(est.position, est.velocity, est.stamp, np.array([fl.t_c]))
+    p_hat = pred.predict(est.position, est.velocity, est.stamp, np.array([fl.t_c])).position
     return float(np.linalg.norm(p_hat[0] - fl.p_c))
 
 
@@ -156,7 +157,7 @@ def test_probability_fields_property(field, value):
     if 0.0 <= value <= 1.0:
         assert getattr(PerceptionConfig(**{field: value}), field) == value
     else:
-        with pytest.raises(ValueError, match=rf"perception\.{field} must be a number in \[0.0, 1.0\]"):
+        with pytest.raises(ValueError, match=rf"perception\.{field} must be in \[0, 1\]"):
             PerceptionConfig(**{field: value})
 
 
@@ -222,7 +223,8 @@ def test_propagate_mean_matches_integrate_and_covariance_grows():
     x = np.r_[P0, V0]
     cov = np.diag([1e-6] * 3 + [1e-4] * 3)
     x1, cov1 = propagate(x, cov, 0.4, LACROSSE.drag_k, 0.09 / RATE, DT)
-    p_ref, v_ref = integrate(P0, V0, np.zeros(3), [0.4], LACROSSE, max_dt=1e-3)
+    ball_path = integrate(P0, V0, np.zeros(3), [0.4], LACROSSE, max_dt=1e-3)
+    p_ref, v_ref = ball_path.position, ball_path.velocity
     np.testing.assert_allclose(x1[:3], p_ref[0], atol=1e-7)
     np.testing.assert_allclose(x1[3:], v_ref[0], atol=1e-7)
     assert np.all(np.linalg.eigvalsh(cov1) > 0) and cov1[0, 0] > cov[0, 0]
@@ -490,7 +492,8 @@ def test_estimator_tracks_a_varied_ball_with_a_noisier_rig_than_it_assumes():
         if k >= 4:  # sim_shifted-like: 1.3 x the aerodynamic force
             world = dataclasses.replace(world, drag_coefficient=1.3 * world.drag_coefficient)
         t = np.arange(1, int(1.1 * RATE) + 1) * DT
-        p, v = integrate(P0, V0 + [0.0, 0.1 * k, 0.0], SPIN, t, world, max_dt=DT / 2)
+        ball_path = integrate(P0, V0 + [0.0, 0.1 * k, 0.0], SPIN, t, world, max_dt=DT / 2)
+        p, v = ball_path.position, ball_path.velocity
         i = int(np.argmax(p[:, 0] < CATCH_X))
         per = StereoPerception(cfg, LACROSSE)
         per.reset(np.random.default_rng(k))
@@ -500,7 +503,7 @@ def test_estimator_tracks_a_varied_ball_with_a_noisier_rig_than_it_assumes():
                 per.capture(t[j], p[j], v[j], occluded=False)
         est = per.estimate(t_query + 0.02)
         assert per.filter.k == pytest.approx(LACROSSE.drag_k)  # the nominal ball, not the world's
-        p_hat, _ = pred.predict(est.position, est.velocity, est.stamp, np.array([t[i]]))
+        p_hat = pred.predict(est.position, est.velocity, est.stamp, np.array([t[i]])).position
         errors.append(float(np.linalg.norm(p_hat[0] - p[i])))
     assert max(errors) < 0.020, errors
     assert np.mean(errors) < 0.012, errors

@@ -44,7 +44,7 @@ def test_corrupt_training_state_is_one_line_naming_the_file(tmp_path):
 
 
 def test_unwritable_sqp_cache_warns_and_falls_back(tmp_path, monkeypatch):
-    from controllers.sqp.solver import cache_dir
+    from controllers.sqp.codegen import cache_dir
 
     (tmp_path / "file").write_text("x")
     monkeypatch.setenv("AGILE_CACHE", str(tmp_path / "file" / "cache"))

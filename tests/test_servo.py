@@ -177,7 +177,8 @@ def test_same_joint_trajectory_at_600_1200_2400_hz_with_the_servo_not_with_pd():
 def static_catch_pose(throw):
     """IK pose putting the head's mouth on the true ball path, net normal along its velocity."""
     t_mid = 0.5 * (throw.intercept_t0 + throw.intercept_t1)
-    pos, vel = integrate(throw.release_pos, throw.release_vel, throw.spin, [t_mid], LACROSSE)
+    flight = integrate(throw.release_pos, throw.release_vel, throw.spin, [t_mid], LACROSSE)
+    pos, vel = flight.position, flight.velocity
     y_axis = vel[0] / np.linalg.norm(vel[0])
     for seed_q in (ROBOT.home, ROBOT.home * np.array([1, 1, 1, 1, 1, 1, -1])):
         q, ok = ROBOT.ik(pos[0], y_axis, q0=seed_q)

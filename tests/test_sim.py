@@ -33,7 +33,8 @@ def static_catch_pose(robot, throw, tilt_deg=0.0):
     from harness.ball import integrate
 
     t_mid = 0.5 * (throw.intercept_t0 + throw.intercept_t1)
-    pos, vel = integrate(throw.release_pos, throw.release_vel, throw.spin, [t_mid], LACROSSE)
+    flight = integrate(throw.release_pos, throw.release_vel, throw.spin, [t_mid], LACROSSE)
+    pos, vel = flight.position, flight.velocity
     pos, vel = pos[0], vel[0]
     y_axis = vel / np.linalg.norm(vel)
     if tilt_deg:
@@ -161,7 +162,7 @@ def test_simulated_flight_matches_the_ball_model(backend, robot):
     obs = backend.reset(th)
     while obs.t < 0.6 - 1e-9:
         obs = backend.step(Command(q=robot.home, qd=np.zeros(7)))
-    p_model, _ = integrate(th.release_pos, th.release_vel, th.spin, [obs.t], LACROSSE)
+    p_model = integrate(th.release_pos, th.release_vel, th.spin, [obs.t], LACROSSE).position
     err = np.linalg.norm(backend.ground_truth().ball_pos - p_model[0])
     assert err < 0.01, f"{err * 1e3:.1f} mm"
 

@@ -14,20 +14,14 @@ import pytest
 import casadi as ca
 
 from controllers.sqp import SQPConfig, SQPController
-from controllers.sqp.problem import (
-    LAYOUT,
-    N_Q,
-    BallPrediction,
-    CatchProblem,
-    Plan,
-    ProblemSpec,
-    ballistic_coefficients,
-    decode,
-    fit_prediction,
-    stage_dynamics,
-    stage_position_extrema,
-)
-from controllers.sqp.solver import CatchPlanner, CatchSolver, SolverOptions, SolveStatus
+from controllers.sqp.ball_polynomial import BallPrediction, ballistic_coefficients, fit_prediction
+from controllers.sqp.guesses import guess_to, shift_guess
+from controllers.sqp.planner import CatchPlanner, PlannerOptions
+from controllers.sqp.parameters import ProblemSpec
+from controllers.sqp.problem import CatchProblem
+from controllers.sqp.results import SolveStatus
+from controllers.sqp.solver import CatchSolver, SolverOptions
+from controllers.sqp.stages import N_Q, Plan, decode, stage_dynamics, stage_position_extrema
 from harness.ball import Predictor, ballistic
 from harness.cradle import Cradle, CradleParams, desired_twist
 from harness.limits import JointLimits
@@ -70,7 +64,8 @@ def throw(y0: float, vy: float, vx: float = -4.5, vz: float = 5.3) -> tuple[np.n
 
 
 def ball_of(p0, v0, stamp=0.0) -> BallPrediction:
-    p, v = ballistic(p0, v0, stamp)
+    flight = ballistic(p0, v0, stamp)
+    p, v = flight.position, flight.velocity
     return BallPrediction(stamp, ballistic_coefficients(p, v))
 
 
@@ -125,7 +120,8 @@ def test_stage_dynamics_matches_fine_integration(robot):
         plan = Plan.from_w(u, 0.3, q, qd, a)
         for tau in np.linspace(0, dt, 7):
             qf, vf, _, _ = _fine_profile(q, qd, dqd, tau, a)
-            qq, vv = decode(plan, 0.3 + tau)
+            state = decode(plan, 0.3 + tau)
+            qq, vv = state.q, state.qd
             np.testing.assert_allclose(qq, qf, atol=2e-5)
             np.testing.assert_allclose(vv, vf, atol=1e-3)
 
@@ -145,7 +141,7 @@ def test_case2_overshoot_mid_stage_is_infeasible(robot, problem):
     plan = Plan.from_w(np.concatenate([dqd, [dt]]), 0.0, q0, qd0, a)
     assert plan.q_f[j] < q_hi  # both endpoints inside the limits ...
     ts = np.linspace(0, dt, 2001)
-    peak = max(decode(plan, t)[0][j] for t in ts)
+    peak = max(decode(plan, t).q[j] for t in ts)
     assert peak > q_hi + 0.04  # ... but the profile overshoots mid-stage
     hi, _ = stage_position_extrema(q0, qd0, dqd, a)
     assert hi[j] == pytest.approx(q0[j] + qd0[j] ** 2 / (2 * a[j]), rel=1e-9)  # the paper's q_hat
@@ -168,7 +164,7 @@ def test_extremum_row_is_valid_and_exact(robot):
         dqd = rng.uniform(-1, 1, N_Q) * a * dt
         plan = Plan.from_w(np.concatenate([dqd, [dt]]), 0.0, q, qd, a)
         ts = np.linspace(0, dt, 801)
-        traj = np.array([decode(plan, t)[0] for t in ts])
+        traj = np.array([decode(plan, t).q for t in ts])
         hi, lo = stage_position_extrema(q, qd, dqd, a)
         tol = 0.5 * a * (dt / 800) ** 2 + 1e-9  # a sampled parabola misses its peak by this much
         assert np.all(hi <= traj.max(0) + tol)
@@ -183,12 +179,14 @@ def test_drag_prediction_fit():
     p0, v0 = throw(0.1, 0.3)
     bp = fit_prediction(pred, p0, v0, 0.2)
     ts = 0.2 + np.linspace(0, 0.8, 17)
-    p_ref, v_ref = pred.predict(p0, v0, 0.2, ts)
-    p_fit, v_fit = bp.at(ts)
+    flight = pred.predict(p0, v0, 0.2, ts)
+    p_ref, v_ref = flight.position, flight.velocity
+    flight = bp.at(ts)
+    p_fit, v_fit = flight.position, flight.velocity
     assert np.max(np.abs(p_fit - p_ref)) < 1e-3
     assert np.max(np.abs(v_fit - v_ref)) < 1e-2
     bb = fit_prediction(Predictor("ballistic"), p0, v0, 0.2)
-    np.testing.assert_allclose(bb.at(ts)[0], ballistic(p0, v0, ts - 0.2)[0], atol=1e-12)
+    np.testing.assert_allclose(bb.at(ts).position, ballistic(p0, v0, ts - 0.2).position, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -200,8 +198,9 @@ def test_drag_prediction_fit():
 def test_first_plan_feasible_and_matches_ipopt(robot, problem, planner, ipopt_planner, y0, vy):
     ball = ball_of(*throw(y0, vy))
     home = np.asarray(robot.home, float)
-    best, cands = planner.first_plan(home, np.zeros(N_Q), 0.1, ball)
-    ref, _ = ipopt_planner.first_plan(home, np.zeros(N_Q), 0.1, ball)
+    multi = planner.first_plan(home, np.zeros(N_Q), 0.1, ball)
+    best, cands = multi.best, multi.candidates
+    ref = ipopt_planner.first_plan(home, np.zeros(N_Q), 0.1, ball).best
     assert best.status == SolveStatus.SUCCESS, best
     assert ref.ok
     p = problem.params(home, np.zeros(N_Q), 0.1, ball)
@@ -213,8 +212,8 @@ def test_first_plan_feasible_and_matches_ipopt(robot, problem, planner, ipopt_pl
     assert float(term[9]) >= math.cos(problem.spec.eps_r_rad) - 1e-6
     # the plan respects the limits everywhere (dense decode)
     ts = np.linspace(best.plan.t0, best.plan.t_f, 400)
-    Q = np.array([decode(best.plan, t)[0] for t in ts])
-    QD = np.array([decode(best.plan, t)[1] for t in ts])
+    Q = np.array([decode(best.plan, t).q for t in ts])
+    QD = np.array([decode(best.plan, t).qd for t in ts])
     assert np.all(Q <= robot.q_max + 1e-9) and np.all(Q >= robot.q_min - 1e-9)
     assert np.all(np.abs(QD) <= robot.qd_max + 1e-9)
 
@@ -222,7 +221,8 @@ def test_first_plan_feasible_and_matches_ipopt(robot, problem, planner, ipopt_pl
 @pytest.mark.parametrize("side,vy", [("left", 0.7), ("right", -0.7)])
 def test_both_modes_found(robot, planner, side, vy):
     ball = ball_of(*throw(0.0, vy))
-    best, cands = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)
+    multi = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)
+    best, cands = multi.best, multi.candidates
     modes = {c.mode for c in cands if c.ok}
     assert modes == {"left", "right"}  # the multi-start explores both catch configurations
     assert best.ok and best.mode == side  # a throw to one side is best caught head-that-side
@@ -233,17 +233,24 @@ def test_both_modes_found(robot, planner, side, vy):
 
 def test_unreachable_fails_fast(robot, planner):
     ball = ball_of(np.array([3.9, 3.0, 0.35]), np.array([-4.5, 0.0, 5.3]))  # passes 3 m to the side
-    best, _ = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)
-    assert best.status == SolveStatus.UNREACHABLE
-    assert best.solve_time_s < 0.01
+    calls = []
+    real_solve = planner.solver.solve
+    planner.solver.solve = lambda *a, **k: calls.append(1) or real_solve(*a, **k)
+    try:
+        multi = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)
+    finally:
+        del planner.solver.solve
+    assert multi.best.status == SolveStatus.UNREACHABLE and multi.candidates == [multi.best]
+    assert calls == [] and multi.best.iterations == 0  # fast: rejected before any NLP solve (no timing assert)
 
 
 def test_warm_replan_and_broken_instance_rebuilt(robot, problem, planner):
     ball = ball_of(*throw(0.1, 0.3))
     home = np.asarray(robot.home, float)
-    first, _ = planner.first_plan(home, np.zeros(N_Q), 0.1, ball)
+    first = planner.first_plan(home, np.zeros(N_Q), 0.1, ball).best
     t0 = 0.3
-    q0, qd0 = decode(first.plan, t0)
+    state = decode(first.plan, t0)
+    q0, qd0 = state.q, state.qd
     ball2 = ball_of(*throw(0.1, 0.32))
     re = planner.replan(q0, qd0, t0, ball2, first)
     assert re.ok and re.iterations <= 10
@@ -256,7 +263,7 @@ def test_warm_replan_and_broken_instance_rebuilt(robot, problem, planner):
             raise RuntimeError("injected qpOASES failure")
 
     solver._fn = Boom()
-    r = solver.solve(problem.params(q0, qd0, t0, ball2), problem.shift_guess(first.plan, t0))
+    r = solver.solve(problem.params(q0, qd0, t0, ball2), shift_guess(problem, first.plan, t0))
     assert r.status == SolveStatus.EXCEPTION and solver.broken
     n = solver.n_rebuilds
     re2 = planner.replan(q0, qd0, t0, ball2, first)
@@ -274,7 +281,7 @@ def test_compiled_library_cached(robot, problem, planner):
     ball = ball_of(*throw(0.0, 0.2))
     home = np.asarray(robot.home, float)
     p = problem.params(home, np.zeros(N_Q), 0.1, ball)
-    w0 = problem.guess_to(home, np.zeros(N_Q), home, 0.7)
+    w0 = guess_to(problem, home, np.zeros(N_Q), home, 0.7)
     a, b = s.solve(p, w0), plain.solve(p, w0)
     assert a.ok and b.ok and a.objective == pytest.approx(b.objective, rel=1e-9)
 
@@ -288,7 +295,8 @@ def _observations(p0, v0, q, qd, t, rng, noise=True):
     if t < 0.06:
         ball = None
     else:
-        pb, vb = ballistic(p0, v0, t)
+        flight = ballistic(p0, v0, t)
+        pb, vb = flight.position, flight.velocity
         s = 1.0 if noise else 0.0
         ball = BallEstimate(t, pb + s * rng.normal(0, 0.004, 3), vb + s * rng.normal(0, 0.05, 3), np.eye(6), int(t * 125))
     return Observation(t, q, qd, t, ball, False)
@@ -340,7 +348,8 @@ def test_controller_protocol_and_continuity(robot, controller):
     assert st.status_counts.get("success", 0) >= 10
     # every switch starts where the previous plan was
     for old, new in zip(adopted, adopted[1:]):
-        q_old, qd_old = decode(old.plan, new.plan.t0)
+        state = decode(old.plan, new.plan.t0)
+        q_old, qd_old = state.q, state.qd
         np.testing.assert_allclose(new.plan.q0, q_old, atol=1e-12)
         np.testing.assert_allclose(new.plan.qd0, qd_old, atol=1e-12)
     # the sampled command is a bounded-acceleration trajectory: no jumps at any switch
@@ -355,9 +364,12 @@ def test_controller_protocol_and_continuity(robot, controller):
     assert np.all(np.abs(QD) <= robot.qd_max + 1e-9)
 
 
-def test_modelled_latency_is_bit_reproducible(robot, controller):
+def test_modelled_latency_is_bit_reproducible(robot):
+    # pinned: the default latency mode is "measured" (wall time), which a loaded machine changes
+    controller = SQPController(SQPConfig(latency_mode="modelled"), robot=robot, predictor=Predictor("ballistic"))
     a = _run(controller, *throw(-0.1, -0.3), robot, t_end=1.0, seed=3)
     b = _run(controller, *throw(-0.1, -0.3), robot, t_end=1.0, seed=3)
+    controller.close()
     for (ta, qa, qda), (tb, qb, qdb) in zip(a, b):
         assert ta == tb and np.array_equal(qa, qb) and np.array_equal(qda, qdb)
 
@@ -447,9 +459,10 @@ def test_cradle_brakes_before_a_limit_within_acceleration_limits(robot):
 
 def test_cradle_brings_head_to_rest_net_up(robot, planner):
     ball = ball_of(*throw(0.1, 0.3))
-    best, _ = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball)
+    best = planner.first_plan(np.asarray(robot.home, float), np.zeros(N_Q), 0.1, ball).best
     plan = best.plan
-    q_f, qd_f = decode(plan, plan.t_f)
+    state = decode(plan, plan.t_f)
+    q_f, qd_f = state.q, state.qd
     params = CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5, damping=0.05)
     limits = JointLimits.from_robot(robot)
     cr = Cradle(robot, params, limits)
@@ -481,7 +494,7 @@ def test_cradle_brings_head_to_rest_net_up(robot, planner):
 def test_cradle_sign_convention(robot):
     """w_d = -pi (y x e3) turns y toward -e3 (a pure-kinematics check of the paper's law)."""
     y = np.array([-0.8, 0.0, -0.6])
-    _, w = desired_twist(y, 0.0, 0.0, CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5, damping=0.05))
+    w = desired_twist(y, 0.0, 0.0, CradleParams(t_s=0.3, k_v=20.0, k_w=20.0, v_c=0.5, damping=0.05)).angular
     dy = np.cross(w, y)
     assert dy @ np.array([0.0, 0.0, -1.0]) > 0
 
@@ -498,7 +511,6 @@ def test_defaults_have_one_source():
     import yaml
 
     from controllers.sqp.controller import cradle_params, problem_spec, solver_options
-    from controllers.sqp.solver import PlannerOptions
 
     fields = [f.name for f in dataclasses.fields(SQPConfig)]
     text = (ROOT / "conf" / "controller" / "sqp.yaml").read_text()
@@ -530,7 +542,6 @@ def test_config_validation_names_field(kw, field):
 def test_three_stage_first_plan_vs_ipopt(robot):
     """N = 3 (Gauss-Newton, continuation from the N = 1 multi-start)."""
     from controllers.sqp.controller import build_planner
-    from controllers.sqp.solver import PlannerOptions
 
     pl = build_planner(robot, ProblemSpec(n_stages=3), SolverOptions(), PlannerOptions())
     pb = pl.problem
@@ -538,7 +549,7 @@ def test_three_stage_first_plan_vs_ipopt(robot):
     home = np.asarray(robot.home, float)
     for y0, vy in [(0.0, 0.1), (0.2, 0.5), (-0.1, -0.6)]:
         ball = ball_of(*throw(y0, vy))
-        best, _ = pl.first_plan(home, np.zeros(N_Q), 0.1, ball)
+        best = pl.first_plan(home, np.zeros(N_Q), 0.1, ball).best
         assert best.ok
         p = pb.params(home, np.zeros(N_Q), 0.1, ball)
         ref = ip.solve(p, best.plan.w())  # IPOPT polishing the same basin

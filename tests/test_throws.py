@@ -208,7 +208,8 @@ def test_catch_geometry_matches_the_paper():
     rows = make_ledger(load("mechanical"), 4, 6, WS)
     t = np.arange(0.0, 1.0, 5e-3)
     for row in rows:
-        p, v = integrate(row.release_pos, row.release_vel, row.spin, t, LACROSSE)
+        flight = integrate(row.release_pos, row.release_vel, row.spin, t, LACROSSE)
+        p, v = flight.position, flight.velocity
         i = int(np.argmax(p[:, 0] < 0.3))
         assert np.linalg.norm(v[i]) == pytest.approx(5.5, abs=0.2)
         assert 1.0 <= p[i, 2] <= 1.4
@@ -285,7 +286,7 @@ def test_intercept_window_is_consistent_with_an_independent_integration():
         assert row.intercept_t1 - row.intercept_t0 >= MIN_WINDOW_S - 1e-9
         t0, t1 = row.intercept_t0, row.intercept_t1
         times = np.array([t0 - dt, t0, t1, t1 + dt])
-        p, _ = integrate(row.release_pos, row.release_vel, row.spin, times, LACROSSE)
+        p = integrate(row.release_pos, row.release_vel, row.spin, times, LACROSSE).position
         assert in_workspace(p[1], tol=1e-6) and in_workspace(p[2], tol=1e-6)
         assert not in_workspace(p[0], tol=-1e-6)  # first in-reach sample
         assert not in_workspace(p[3], tol=-1e-6)  # last in-reach sample
@@ -504,7 +505,8 @@ def test_reachable_means_the_robot_can_reach_it(thrower):
     solved = 0
     for t in throws:
         t_mid = 0.5 * (t.intercept_t0 + t.intercept_t1)
-        p, v = integrate(t.release_pos, t.release_vel, t.spin, [t_mid], LACROSSE)
+        flight = integrate(t.release_pos, t.release_vel, t.spin, [t_mid], LACROSSE)
+        p, v = flight.position, flight.velocity
         _, ok = robot.ik(p[0], v[0] / np.linalg.norm(v[0]))
         solved += ok
     assert len(throws) >= 38 and solved >= 0.95 * len(throws), f"{solved}/{len(throws)}"

@@ -8,7 +8,8 @@ import pytest
 from scipy.stats import truncnorm
 
 from controllers.sqp.config import SQPConfig
-from controllers.sqp.controller import SQPController, paper_latency
+from controllers.sqp.controller import SQPController
+from controllers.sqp.replanning import paper_latency
 from harness.ball import LACROSSE, Predictor
 from harness.loop import LoopConfig, RunIdentity, run_trial
 from harness.robot import load_robot

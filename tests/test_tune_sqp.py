@@ -11,7 +11,9 @@ import pytest
 
 from controllers.sqp import solver as solver_module
 from controllers.sqp.config import SQPConfig
-from controllers.sqp.problem import BallPrediction, CatchProblem, CostWeights, ProblemSpec, ballistic_coefficients
+from controllers.sqp.ball_polynomial import BallPrediction, ballistic_coefficients
+from controllers.sqp.parameters import CostWeights, ProblemSpec
+from controllers.sqp.problem import CatchProblem
 from controllers.sqp.tunable import SQPTunable
 from harness.ball import Predictor
 from harness.config import ConfigError
@@ -26,7 +28,7 @@ def robot():
 
 
 def first_plan(planner, robot):
-    res, _ = planner.first_plan(np.asarray(robot.home, float), np.zeros(7), 0.05, BALL)
+    res = planner.first_plan(np.asarray(robot.home, float), np.zeros(7), 0.05, BALL).best
     assert res.ok, res.status
     return res
 

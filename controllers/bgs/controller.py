@@ -116,7 +116,7 @@ class BGSController:
     ``config`` (:class:`controllers.bgs.BGSControllerConfig`) names the checkpoint, whose
     architecture must match the config's; ``robot`` needs the limit attributes of
     ``harness.robot.RobotModel``; ``predictor`` a ``predict(position, velocity, stamp, times)
-    -> (p, v)`` (``harness.ball.Predictor``).
+    -> BallPath`` (``harness.ball.Predictor``).
     """
 
     def __init__(self, config: Any, robot: Any, predictor: Any) -> None:

@@ -79,7 +79,7 @@ def switch_signals(obs: Observation, head_pos: np.ndarray, predictor: Any, horiz
     if ball is None or ball.n_measurements < min_measurements:
         return SwitchSignals(math.nan, math.nan)
     ts = obs.t + np.arange(0.0, horizon_s + 1e-12, step_s)
-    p, _ = predictor.predict(ball.position, ball.velocity, ball.stamp, ts)
+    p = predictor.predict(ball.position, ball.velocity, ball.stamp, ts).position
     d = np.linalg.norm(np.asarray(p) - np.asarray(head_pos)[None, :], axis=1)
     return SwitchSignals(float(ts[int(np.argmin(d))] - obs.t), float(d[0]))
 

@@ -9,8 +9,9 @@ offending field as ``controller.<field>`` with its range.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+from harness.validation import require_choice, require_range
 
 SOLVERS = ("sqp", "ipopt", "fatrop")
 QP_SOLVERS = ("auto", "qpoases", "daqp", "osqp", "qrqp")
@@ -79,20 +80,15 @@ class SQPConfig:
                 "paper": self.paper_lookahead_s}[self.latency_mode]
 
     def validate(self) -> None:
-        def rng(field: str, lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> None:
-            v = getattr(self, field)
-            bad = (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi) or (isinstance(v, float) and math.isnan(v))
-            if bad:
-                lb = "(" if lo_open else "["
-                rb = ")" if hi_open else "]"
-                raise ValueError(f"controller.{field} must be in {lb}{lo}, {hi}{rb}, got {v}")
+        """ValueError naming ``controller.<field>`` and its range (``harness.validation``)."""
+
+        def rng(field: str, lo: float, hi: float, lo_open: bool = False, integral: bool = False) -> None:
+            require_range(f"controller.{field}", getattr(self, field), lo, hi, lo_open=lo_open, integral=integral)
 
         def choice(field: str, options: tuple[str, ...]) -> None:
-            v = getattr(self, field)
-            if v not in options:
-                raise ValueError(f"controller.{field} must be one of {list(options)}, got {v!r}")
+            require_choice(f"controller.{field}", getattr(self, field), options)
 
-        rng("n_stages", 1, 10)
+        rng("n_stages", 1, 10, integral=True)
         rng("eps_p_m", 0.0, 0.2, lo_open=True)
         rng("eps_r_deg", 0.0, 89.0, lo_open=True)
         rng("v_c", -5.0, 5.0)
@@ -109,8 +105,8 @@ class SQPConfig:
         choice("hessian", HESSIANS)
         if self.hessian == "exact" and self.n_stages > 1:
             raise ValueError("controller.hessian='exact' needs controller.n_stages == 1 (use 'auto' or 'gauss-newton')")
-        rng("max_iter", 1, 10_000)
-        rng("max_iter_ls", 0, 1_000)
+        rng("max_iter", 1, 10_000, integral=True)
+        rng("max_iter_ls", 0, 1_000, integral=True)
         rng("tol", 0.0, 1e-2, lo_open=True)
         rng("feas_tol", 0.0, 1e-2, lo_open=True)
         rng("max_wall_s", 0.0, 10.0, lo_open=True)
@@ -131,7 +127,7 @@ class SQPConfig:
                 f"controller.replan_stop_s ({self.replan_stop_s}) must be >= the plan latency budget ({budget}) "
                 "so that no re-plan can start after the catch"
             )
-        rng("min_measurements", 1, 10_000)
+        rng("min_measurements", 1, 10_000, integral=True)
         rng("min_approach_speed", 0.0, 50.0)
         rng("command_lead_s", 0.0, 0.2)
         rng("cradle_t_s", 0.0, 5.0, lo_open=True)

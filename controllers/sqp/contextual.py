@@ -47,7 +47,7 @@ def context_features(obs: Observation, predictor: Any, catch_x_m: float = 0.2, h
     if ball is None:
         return np.zeros(len(FEATURES))
     ts = obs.t + np.linspace(0.0, horizon_s, 151)
-    p, _ = predictor.predict(ball.position, ball.velocity, ball.stamp, ts)
+    p = predictor.predict(ball.position, ball.velocity, ball.stamp, ts).position
     p = np.asarray(p)
     past = np.flatnonzero(p[:, 0] <= catch_x_m)
     i = int(past[0]) if past.size else int(np.argmin(np.abs(p[:, 0] - catch_x_m)))

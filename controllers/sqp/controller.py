@@ -28,7 +28,7 @@ Why re-plan from the commanded state, not the measured one
     (the robot is at rest) -- a persistent large tracking error is a fault for the safety layer,
     not something to re-plan around.
 
-Async modes (one planner code path, :class:`_Planner`)
+Async modes (one planner code path, :class:`~controllers.sqp.replanning.PlanRunner`)
     ``simulated`` (default in sim): the solve runs inside ``act`` but its result is only
     published at ``t_obs + s`` (never in the tick that requested it), exactly as a background
     thread would deliver it; with ``latency_mode="modelled"`` the run is bit-reproducible
@@ -47,131 +47,24 @@ Failures never reach the loop: every planner and decode error is caught and coun
 from __future__ import annotations
 
 import math
-import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
-from scipy.special import ndtr, ndtri
 
 from controllers.sqp.config import SQPConfig
-from controllers.sqp.problem import CatchProblem, ProblemSpec, decode, fit_prediction
-from controllers.sqp.solver import CatchPlanner, CatchSolver, PlannerOptions, SolveResult, SolverOptions, SolveStatus
+from controllers.sqp.planner import CatchPlanner, PlannerOptions
+from controllers.sqp.parameters import ProblemSpec
+from controllers.sqp.problem import CatchProblem
+from controllers.sqp.replanning import PaperLatency, PlannerThread, PlanOutcome, PlanRequest, PlanRunner
+from controllers.sqp.results import SolveResult
+from controllers.sqp.solver import CatchSolver, SolverOptions
+from controllers.sqp.stages import decode
 from harness.ball import Predictor
 from harness.cradle import Cradle, CradleParams
 from harness.limits import JointLimits
 from harness.protocols import Command, ControllerStats, Observation
-
-
-@dataclass(frozen=True)
-class PlanRequest:
-    t_obs: float  # s, observation time the request was made at
-    t0: float  # s, the plan's start (t_obs + latency budget)
-    q0: np.ndarray
-    qd0: np.ndarray
-    ball_position: np.ndarray  # the estimate theta_o at ``stamp`` (fitted in the planner)
-    ball_velocity: np.ndarray
-    previous: SolveResult | None  # warm start (None: first plan, multi-start)
-    stamp: float  # ball estimate stamp
-    trial: int = 0  # reset counter: outcomes of an earlier trial are dropped
-
-
-@dataclass(frozen=True)
-class PlanOutcome:
-    request: PlanRequest
-    result: SolveResult
-    latency_s: float  # the latency charged: measured wall time or the modelled budget
-    available_at: float  # t_obs + latency_s
-
-
-def paper_latency(u: float, mean_s: float, std_s: float, floor_s: float) -> float:
-    """A solve time (s) from the normal (mean_s, std_s) truncated below at floor_s, by inverse
-    CDF from one uniform ``u`` in [0, 1) (one variate per solve, whatever happens)."""
-    if std_s <= 0.0:
-        return max(mean_s, floor_s)
-    lo = ndtr((floor_s - mean_s) / std_s)
-    return float(max(mean_s + std_s * ndtri(lo + u * (1.0 - lo)), floor_s))
-
-
-class _Planner:
-    """Runs requests; shared by the simulated and the threaded modes."""
-
-    def __init__(self, planner: CatchPlanner, predictor: Predictor, latency_mode: str, modelled_solve_s: float,
-                 paper: tuple[float, float, float] = (0.043046, 0.021255, 0.010)):
-        self.planner = planner
-        # the drag predictor is sampled on its RK4 grid for the polynomial fit; a 50 ms step is
-        # ample for a smooth drag-only flight (fit error ~0.1 mm is the cubic's, not RK4's) and
-        # costs ~4 ms instead of ~20 ms at the predictor's own 1/150 s
-        self.predictor = replace(predictor, max_dt=max(predictor.max_dt, 0.05)) if predictor.model == "drag" else predictor
-        self.latency_mode = latency_mode
-        self.modelled_solve_s = modelled_solve_s
-        self.paper = paper  # (mean, std, floor) s of the "paper" mode's draws
-        self.rng = np.random.default_rng(0)  # replaced per trial (SQPController.seed_trial)
-        self.request_log: list[PlanRequest] | None = None  # set to a list to record requests
-
-    def run(self, req: PlanRequest) -> PlanOutcome:
-        if self.request_log is not None:
-            self.request_log.append(req)
-        t = time.perf_counter()
-        try:
-            ball = fit_prediction(self.predictor, req.ball_position, req.ball_velocity, req.stamp, n_samples=12)
-            if req.previous is None:
-                res, _ = self.planner.first_plan(req.q0, req.qd0, req.t0, ball)
-            else:
-                res = self.planner.replan(req.q0, req.qd0, req.t0, ball, req.previous)
-        except Exception as exc:  # noqa: BLE001 - nothing may escape to the loop
-            res = SolveResult(SolveStatus.EXCEPTION, None, math.nan, math.inf, 0, time.perf_counter() - t, "", message=f"{type(exc).__name__}: {exc}"[:300])
-        wall = time.perf_counter() - t
-        if self.latency_mode == "modelled":
-            latency = self.modelled_solve_s
-        elif self.latency_mode == "paper":
-            latency = paper_latency(float(self.rng.random()), *self.paper)
-        else:
-            latency = wall
-        return PlanOutcome(req, res, latency, req.t_obs + latency)
-
-
-class _Worker:
-    """Background solver thread: one request at a time, latest-wins."""
-
-    def __init__(self, planner: _Planner):
-        self._planner = planner
-        self._cv = threading.Condition()
-        self._request: PlanRequest | None = None
-        self._outcome: PlanOutcome | None = None
-        self._stop = False
-        self._thread = threading.Thread(target=self._loop, name="sqp-planner", daemon=True)
-        self._thread.start()
-
-    def _loop(self) -> None:
-        while True:
-            with self._cv:
-                while self._request is None and not self._stop:
-                    self._cv.wait()
-                if self._stop:
-                    return
-                req, self._request = self._request, None
-            out = self._planner.run(req)
-            with self._cv:
-                self._outcome = out
-
-    def submit(self, req: PlanRequest) -> None:
-        with self._cv:
-            self._request = req
-            self._cv.notify()
-
-    def take(self) -> PlanOutcome | None:
-        with self._cv:
-            out, self._outcome = self._outcome, None
-            return out
-
-    def close(self) -> None:
-        with self._cv:
-            self._stop = True
-            self._request = None
-            self._cv.notify()
-        self._thread.join(timeout=2.0)
 
 
 def build_planner(robot: Any, spec: ProblemSpec, solver_options: SolverOptions, planner_options: PlannerOptions) -> CatchPlanner:
@@ -223,12 +116,12 @@ class SQPController:
         self.robot = robot
         self.predictor = predictor if predictor is not None else Predictor("ballistic")
         self.planner = build_planner(robot, problem_spec(cfg), solver_options(cfg), PlannerOptions(mode_offset_m=cfg.mode_offset_m))
-        self._core = _Planner(self.planner, self.predictor, cfg.latency_mode, cfg.modelled_solve_s,
-                              (cfg.paper_solve_mean_s, cfg.paper_solve_std_s, cfg.paper_solve_min_s))
+        self._core = PlanRunner(self.planner, self.predictor, cfg.latency_mode, cfg.modelled_solve_s,
+                              PaperLatency(cfg.paper_solve_mean_s, cfg.paper_solve_std_s, cfg.paper_solve_min_s))
         self._budget = cfg.latency_budget_s
         limits = JointLimits.from_robot(robot).with_acceleration_scale(cfg.acc_scale)
         self.cradle = Cradle(robot, cradle_params(cfg), limits)
-        self._worker: _Worker | None = _Worker(self._core) if cfg.async_mode == "thread" else None
+        self._worker: PlannerThread | None = PlannerThread(self._core) if cfg.async_mode == "thread" else None
         self.last_foreground_s = 0.0
         self._new_trial(np.asarray(robot.home, dtype=float))
 
@@ -262,13 +155,13 @@ class SQPController:
     def _latest_plan(self) -> SolveResult | None:
         return self._pending if self._pending is not None else self._active
 
-    def _commanded_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+    def _commanded_at(self, t: float) -> Command:
         """State of the commanded trajectory at t (plans only; the cradle is not advanced)."""
         cur = self._active
         if self._pending is not None and t >= self._pending.plan.t0:
             cur = self._pending
         if cur is None:
-            return self._hold_q.copy(), np.zeros_like(self._hold_q)
+            return Command(q=self._hold_q.copy(), qd=np.zeros_like(self._hold_q))
         return decode(cur.plan, t)
 
     def _command(self, t: float) -> Command:
@@ -279,11 +172,10 @@ class SQPController:
         plan = self._active.plan
         if t >= plan.t_f:
             if not self.cradle.active:
-                q_f, qd_f = decode(plan, plan.t_f)
-                self.cradle.start(plan.t_f, q_f, qd_f)
+                at_catch = decode(plan, plan.t_f)
+                self.cradle.start(plan.t_f, at_catch.q, at_catch.qd)
             return self.cradle.advance(t)
-        q, qd = decode(plan, t)
-        return Command(q=q, qd=qd)
+        return decode(plan, t)
 
     # -- planning ----------------------------------------------------------------------------
     def _ball_ready(self, obs: Observation) -> bool:
@@ -306,11 +198,11 @@ class SQPController:
         latest = self._latest_plan()
         if latest is not None and t0 >= latest.plan.t_f - self.config.replan_stop_s:
             return None  # too close to the catch: keep the plan
-        q0, qd0 = self._commanded_at(t0)
+        start = self._commanded_at(t0)
         self._last_request_t = obs.t
         self._last_stamp = b.stamp
         return PlanRequest(
-            obs.t, t0, q0, qd0, np.array(b.position, dtype=float), np.array(b.velocity, dtype=float), latest, float(b.stamp), self._trial
+            obs.t, t0, start.q, start.qd, np.array(b.position, dtype=float), np.array(b.velocity, dtype=float), latest, float(b.stamp), self._trial
         )
 
     def _adopt(self, out: PlanOutcome) -> None:

@@ -29,7 +29,7 @@ import numpy as np
 
 from controllers.sqp.config import SQPConfig
 from controllers.sqp.controller import SQPController, cradle_params
-from controllers.sqp.problem import CostWeights
+from controllers.sqp.parameters import CostWeights
 from harness.records import atomic_write_text
 from harness.tune.space import ParamSpace, SpaceError, field_space
 from harness.tune.tunable import tuned_yaml

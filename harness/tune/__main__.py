@@ -91,6 +91,10 @@ def main() -> None:
     import hydra
     from hydra.core.hydra_config import HydraConfig
 
+    from harness.cli_help import register_help_resolver
+
+    register_help_resolver()  # ${public_config_groups:} in conf/hydra/help/agile_tune.yaml
+
     @hydra.main(version_base="1.3", config_path="../../conf", config_name="tune")
     def _app(cfg: DictConfig) -> None:
         try:

@@ -1,5 +1,7 @@
 # `agile-catch --help` (= `python -m harness --help`): Hydra's help template for this app.
 # `--hydra-help` still shows Hydra's own flags; `--cfg job` prints the whole composed config.
+# ${public_config_groups:} (harness/cli_help.py) is Hydra's $APP_CONFIG_GROUPS without the private
+# _schema/... groups the plugins register their schemas in.
 app_name: agile-catch
 
 header: |
@@ -34,6 +36,6 @@ template: |
   == Configuration groups ==
   Compose your configuration from those groups (group=option)
 
-  $APP_CONFIG_GROUPS
+  ${public_config_groups:}
 
   ${hydra.help.footer}
