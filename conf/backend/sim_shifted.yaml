@@ -1,8 +1,13 @@
 # The stand-in for the real robot (fine-tuning target / sim-to-"real" shift), same PyBullet backend
-# with the things a real cell gets wrong: ball aerodynamics, a slower servo with more dead time,
-# later joint data, a stereo rig noisier than its filter assumes, later perception with dropouts, a
-# less reliable proximity sensor (the net's material is sim's). Every value is an assumption (no
-# public figure); sweep them. What each costs SQP: README "Results" (benchmarks/shifted_ablation.sh).
+# with what a real cell gets wrong and the simulator's nominal models do not know: ball
+# aerodynamics (wind-tunnel drag), a slower servo with more dead time, timing jitter and dropouts
+# in perception, noisier joint data, a less reliable proximity sensor (the net's
+# material is sim's). Calibrated for issue 9 (benchmarks/shifted_calibration.sh, seed 101, a
+# ledger no study uses): the values with a source are the source's; of the assumptions, the
+# stereo rig's noise went from an undocumented 2x to the documented 0.5 px (parameters.md) and
+# the perception / joint-data latency to the paper's ~5 ms, which moved SQP's mechanical rate from
+# 54 % to 78 % (hand lobs 80 %); nothing is set per thrower condition. What each difference from sim
+# costs SQP: README "Results" (benchmarks/shifted_ablation.sh).
 # Use: python -m harness controller=bgs backend=sim_shifted
 defaults:
   - /_schema/backend/sim@_here_
@@ -20,20 +25,20 @@ pocket_friction: 0.7
 rolling_friction: 0.002
 arm_restitution: 0.3
 solver_iterations: 30
-drag_scale: 1.3             # 30 % more aerodynamic force than the nominal lacrosse ball
+drag_scale: 1.3             # C_D 0.62 vs the filter's 0.48: wind-tunnel C_D 0.6-0.7 (parameters.md) vs free flight
 perception:
   perfect: false
-  noise_scale: 2.0          # twice the stereo noise of the world's rig ...
-  filter_depth_sigma_m: 0.0064    # ... while the filter keeps the nominal model (it is not told)
+  noise_scale: 1.0          # the rig: 0.5 px disparity noise (parameters.md; calibration: 2.0 gave SQP 54 %)
+  filter_depth_sigma_m: 0.0064    # the filter's own model: 6.4 / 1.6 mm at 4 m (parameters.md)
   filter_lateral_sigma_m: 0.0016
   filter_reference_depth_m: 4.0
-  latency_s: 0.012          # 12 ms capture -> estimate (sim: 6 ms)
-  latency_jitter_s: 0.003
-  dropout_prob: 0.05
+  latency_s: 0.005          # capture -> estimate: the paper's ~5 ms vision processing (calibration: 12 ms before)
+  latency_jitter_s: 0.003   # assumption: uniform 0-3 ms extra per frame (sim: none)
+  dropout_prob: 0.05        # assumption: a detector in a lab, not a clean render (sim: 2 %)
 actuator:                   # sim/servo.py; every value an assumption, see sim.yaml
   model: servo                 # pd (legacy PyBullet motors) | servo
-  dead_time_s: 0.060        # the middle of the 40-80 ms EGM range (sim: 40 ms)
-  bandwidth_hz: 8.0         # a slower loop than sim's 10 Hz
+  dead_time_s: 0.060        # the middle of the 40-80 ms end-to-end lag EGM users report (sim: the low end, 40 ms)
+  bandwidth_hz: 8.0         # assumption: a slower loop than sim's 10 Hz (industrial position loops 5-20 Hz)
   velocity_feedforward: 1.0
   tick_hz: 1000.0
   acceleration_limit_scale: 1.0
@@ -42,8 +47,8 @@ actuator:                   # sim/servo.py; every value an assumption, see sim.y
 joint_sensor:               # sim/sensors.py
   model: encoder              # ideal (exact state) | encoder
   period_s: 0.004
-  latency_s: 0.008          # later joint data than sim's 5 ms
-  position_sigma: 2.0e-05   # twice sim's
+  latency_s: 0.005          # the paper's ~5 ms joint-data processing (calibration: 8 ms before)
+  position_sigma: 2.0e-05   # assumption: twice sim's encoder-level noise
   velocity_sigma: 2.0e-03
   random_phase: true
 proximity:                  # sim/sensors.py
