@@ -1,10 +1,18 @@
 """Simulator speed: full catch episodes (throw, fixed joint trajectory, perception on), one core.
 
     python benchmarks/sim_speed.py [--out benchmarks/results/sim_speed.json] [--episodes 20]
+    python benchmarks/sim_speed.py --baseline d0ef07d      # + the same measurement on that commit
 
-Writes ``real_time_factor`` (simulated seconds per wall second, median over episodes),
-``steps_per_s`` (physics steps per wall second) and, as a baseline measured in the same run,
-the bare ``stepSimulation`` rate of the same world (no control, aerodynamics or perception).
+Writes ``real_time_factor`` (simulated seconds per wall second, median over episodes, the reset
+included), ``real_time_factor_cpu`` (the same per second of this process's CPU time: what one
+dedicated core gives, less sensitive to other load on a shared machine), ``steps_per_s``
+(physics steps per wall second) and, as a ceiling measured in the same run, the bare
+``stepSimulation`` rate of the same world (no control, aerodynamics or perception). One warm-up
+episode runs first, untimed (the compiled servo kernels load on their first call).
+
+``--baseline REV`` measures commit ``REV`` too (a temporary ``git worktree``; this script run
+with that tree first on ``PYTHONPATH``), alternating current and baseline ``--rounds`` times so
+that both see the same machine load, and reports the ratio of the medians.
 """
 
 from __future__ import annotations
@@ -13,18 +21,18 @@ import argparse
 import json
 import os
 import platform
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
-from harness.ball import LACROSSE
 from harness.protocols import CONTROL_PERIOD_S, Command
-from harness.robot import load_robot
-from harness.throws import ThrowerConfig, make_ledger
-from sim.backend import PyBulletBackend, SimConfig
 
+ROOT = Path(__file__).resolve().parent.parent
 EPISODE_S = 1.6
 
 
@@ -41,57 +49,152 @@ def fixed_trajectory(robot, k: int) -> Command:
     return Command(q=q, qd=qd)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--out", default="benchmarks/results/sim_speed.json")
-    ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--physics-rate", type=float, default=600.0)
-    ap.add_argument("--solver-iterations", type=int, default=SimConfig().solver_iterations)
-    args = ap.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+def measure(episodes: int, physics_rate: float, solver_iterations: int | None) -> dict:
+    """Time ``episodes`` full episodes (after one untimed warm-up) in this process."""
+    import pybullet as p
+
+    from harness.ball import LACROSSE
+    from harness.robot import load_robot
+    from harness.throws import ThrowerConfig, make_ledger
+    from sim.backend import PyBulletBackend, SimConfig
+
     robot = load_robot()
-    throws = make_ledger(ThrowerConfig(), 0, args.episodes, robot.workspace(), LACROSSE)
-    backend = PyBulletBackend(SimConfig(physics_rate_hz=args.physics_rate, solver_iterations=args.solver_iterations), robot=robot)
+    throws = make_ledger(ThrowerConfig(), 0, episodes + 1, robot.workspace(), LACROSSE)
+    cfg = SimConfig(physics_rate_hz=physics_rate)
+    if solver_iterations is not None:
+        cfg = SimConfig(physics_rate_hz=physics_rate, solver_iterations=solver_iterations)
+    backend = PyBulletBackend(cfg, robot=robot)
     n_ticks = int(round(EPISODE_S / CONTROL_PERIOD_S))
-    rtf, sps, resets = [], [], []
-    for th in throws:
-        t0 = time.perf_counter()
+    rtf, rtf_cpu, sps, resets = [], [], [], []
+    for i, th in enumerate(throws):
+        t0, c0 = time.perf_counter(), time.process_time()
         backend.reset(th)
         t1 = time.perf_counter()
         for k in range(n_ticks):
             backend.step(fixed_trajectory(robot, k), compute_time_s=0.001)
             backend.ground_truth()
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
+        if i == 0:
+            continue  # warm-up
         resets.append(t1 - t0)
         rtf.append(EPISODE_S / (t2 - t0))
+        rtf_cpu.append(EPISODE_S / (c2 - c0))
         sps.append(n_ticks * backend.substeps / (t2 - t1))
-    # baseline: bare physics steps of the same world
-    backend.reset(throws[0])
+    # ceiling: bare physics steps of the same world
+    backend.reset(throws[1])
     n = n_ticks * backend.substeps
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(n):
         p.stepSimulation(physicsClientId=backend.client)
     bare_sps = n / (time.perf_counter() - t0)
+    bare_sps_cpu = n / (time.process_time() - c0)
     backend.close()
-    result = {
+    return {
         "real_time_factor": float(np.median(rtf)),
         "real_time_factor_min": float(np.min(rtf)),
+        "real_time_factor_cpu": float(np.median(rtf_cpu)),
         "steps_per_s": float(np.median(sps)),
         "bare_step_simulation_per_s": float(bare_sps),
+        "bare_real_time_factor_cpu": float(bare_sps_cpu / physics_rate),
         "overhead_ratio": float(bare_sps / np.median(sps)),
         "reset_ms_median": float(np.median(resets) * 1e3),
-        "episodes": len(throws),
+        "episodes": len(rtf),
+    }
+
+
+def _worker(tree: Path, args: argparse.Namespace) -> dict:
+    """This script's measurement in a fresh process with ``tree`` first on the import path."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--episodes", str(args.episodes),
+           "--physics-rate", str(args.physics_rate)]
+    if args.solver_iterations is not None:
+        cmd += ["--solver-iterations", str(args.solver_iterations)]
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _machine() -> dict:
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "cpu_count": os.cpu_count(), "python": platform.python_version(),
+            "load_average_1min": os.getloadavg()[0] if hasattr(os, "getloadavg") else None}
+
+
+def _head(tree: Path) -> str:
+    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=tree, capture_output=True,
+                          text=True).stdout.strip()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default="benchmarks/results/sim_speed.json")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--physics-rate", type=float, default=600.0)
+    ap.add_argument("--solver-iterations", type=int, default=None, help="default: SimConfig's")
+    ap.add_argument("--baseline", default=None, help="commit to measure too (before/after in one run)")
+    ap.add_argument("--rounds", type=int, default=3, help="alternations of current and baseline")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    if args.worker:
+        print(json.dumps(measure(args.episodes, args.physics_rate, args.solver_iterations)))
+        return
+    import pybullet as p
+
+    from sim.backend import SimConfig
+
+    facts = {
         "episode_s": EPISODE_S,
         "physics_rate_hz": args.physics_rate,
-        "solver_iterations": args.solver_iterations,
+        "solver_iterations": args.solver_iterations or SimConfig().solver_iterations,
         "perception": "on (noisy stereo + EKF + occlusion ray casts)",
-        "machine": platform.processor() or platform.machine(),
         "pybullet_api": p.getAPIVersion(),
+        "command": "python benchmarks/sim_speed.py " + " ".join(sys.argv[1:]),
     }
+    machine_start = _machine()
+    if args.baseline is None:
+        result = {**_worker(ROOT, args), **facts, "machine": machine_start}
+    else:
+        work = Path(tempfile.mkdtemp(prefix="sim_speed_"))
+        base_tree = work / "baseline"
+        subprocess.run(["git", "worktree", "add", "--detach", str(base_tree), args.baseline], cwd=ROOT,
+                       check=True, capture_output=True)
+        runs: dict[str, list[dict]] = {"current": [], "baseline": []}
+        try:
+            for _ in range(args.rounds):
+                runs["current"].append(_worker(ROOT, args))
+                runs["baseline"].append(_worker(base_tree, args))
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(base_tree)], cwd=ROOT, capture_output=True)
+            shutil.rmtree(work, ignore_errors=True)
+
+        def med(side: str, key: str) -> float:
+            return float(np.median([r[key] for r in runs[side]]))
+
+        keys = runs["current"][0].keys()
+        current = {k: med("current", k) for k in keys}
+        baseline = {k: med("baseline", k) for k in keys}
+        result = {
+            **current,
+            **facts,
+            "baseline": {"commit": args.baseline, **baseline},
+            "current_commit": _head(ROOT),
+            "speedup": current["real_time_factor"] / baseline["real_time_factor"],
+            "speedup_cpu": current["real_time_factor_cpu"] / baseline["real_time_factor_cpu"],
+            "rounds": args.rounds,
+            "per_round": runs,
+            "machine": {**machine_start, "load_average_1min_end": _machine()["load_average_1min"]},
+        }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    print(json.dumps({k: v for k, v in result.items() if k != "per_round"}, indent=2))
 
 
 if __name__ == "__main__":

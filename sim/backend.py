@@ -64,7 +64,8 @@ OCCLUSION_GATE_M = 0.5  # m, ball-to-head distance under which the pocket mesh i
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Hydra schema ``backend=sim`` (and ``sim_shifted``)."""
+    """Hydra schema ``backend=sim`` (and ``sim_shifted``): the one source of every default (with
+    the nested dataclasses); the source or assumption behind each is in ``conf/backend/sim.yaml``."""
 
     name: str = "sim"
     physics_rate_hz: float = 600.0  # Hz; must be a whole multiple of 75 Hz
@@ -114,6 +115,18 @@ class SimConfig:
         require_range("backend.drag_scale", self.drag_scale, 0.0, 5.0)
 
 
+def head_speed_bound(robot) -> float:
+    """Upper bound (m/s) on the head origin's speed within the URDF velocity limits: the
+    prismatic joints' speed plus, per revolute joint, its speed times the chain's length from
+    that joint to the head (sum of the joint origin offsets after it: the triangle inequality)."""
+    lengths = [math.sqrt(sum(x * x for x in j.xyz)) for j in robot.chain]
+    movable = [(i, j) for i, j in enumerate(robot.chain) if j.kind != "fixed"]
+    bound = 0.0
+    for (i, j), v in zip(movable, robot.qd_max):
+        bound += float(v) * (1.0 if j.kind == "prismatic" else sum(lengths[i + 1:]))
+    return bound
+
+
 class PyBulletBackend:
     """One PyBullet client (DIRECT by default). Implements ``harness.protocols.Backend``."""
 
@@ -145,6 +158,10 @@ class PyBulletBackend:
             cfg.net, load_pocket_geometry(self.robot.urdf_path, self.robot.yaml_path),
             self.ball_params.mass_kg, self.ball_params.radius_m, self.dt, self.substeps,
         )
+        self._head_speed_bound = head_speed_bound(self.robot)
+        lo, hi = self.robot.proximity_volume
+        self._proximity_radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
+        self._head_seen: tuple[float, float, float, float] | None = None  # (t, head position)
         self._throw: ThrowSpec | None = None
         self._ball_id = -1
         self._robot_id = -1
@@ -226,6 +243,7 @@ class PyBulletBackend:
         p.resetBasePositionAndOrientation(self._ball_id, throw.release_pos, [0, 0, 0, 1], physicsClientId=c)
         p.resetBaseVelocity(self._ball_id, throw.release_vel, throw.spin, physicsClientId=c)
         self._throw = throw
+        self._head_seen = None
         self._step_index = 0
         self.t = 0.0
         self.clock.start()
@@ -243,7 +261,7 @@ class PyBulletBackend:
             self.joint_sensor.reset(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_JOINT_SENSOR), q0, 0.0)
         if self.proximity_sensor is not None:
             self.proximity_sensor.reset(trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_PROXIMITY))
-        self._frames = [0.0] if self.perception.frame_times(-1e-9, 0.0).size else []
+        self._frames = [0.0] if self.perception.frame_list(-1e-9, 0.0) else []
         self._capture_due()
         self._sample_sensors()
         self._truth = None
@@ -262,7 +280,7 @@ class PyBulletBackend:
         elif self.servo is not None:
             self.servo.issue(self.t + compute, command.q, command.qd)
             switch = self.substeps + 1  # the servo has it: nothing for the PD queue
-        self._frames = list(self.perception.frame_times(self.t, self.t + CONTROL_PERIOD_S + 1e-12))
+        self._frames = self.perception.frame_list(self.t, self.t + CONTROL_PERIOD_S + 1e-12)
         for i in range(self.substeps):
             if i == switch:
                 self._pending.append((self.t + self.cfg.pd_delay_s, command))
@@ -353,18 +371,20 @@ class PyBulletBackend:
             self._apply_motor_targets()
         else:
             self._drive_joints()
-        v, w = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        ball = self._ball_id
+        v, w = p.getBaseVelocity(ball, physicsClientId=c)
         fx, fy, fz = aero_force_point(v, w, self.world_ball)
         k = self.cfg.drag_scale
-        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
-        p.applyExternalForce(self._ball_id, -1, (k * fx, k * fy, k * fz), pos, p.WORLD_FRAME, physicsClientId=c)
-        self.pocket.before_step(pos, v, w, (k * fx, k * fy, k * fz))
+        force = (k * fx, k * fy, k * fz)
+        pos, _ = p.getBasePositionAndOrientation(ball, physicsClientId=c)
+        p.applyExternalForce(ball, -1, force, pos, p.WORLD_FRAME, physicsClientId=c)
+        self.pocket.before_step(pos, v, w, force)
         p.stepSimulation(physicsClientId=c)
         self.pocket.after_step()
         self._step_index += 1
-        self.t = self._step_index * self.dt
-        self.clock.advance_to(self.t)
-        if self._frames and self._frames[0] <= self.t + 1e-12:
+        t = self.t = self._step_index * self.dt
+        self.clock.advance_to(t)
+        if self._frames and self._frames[0] <= t + 1e-12:
             self._capture_due()
         self._sample_sensors()
 
@@ -390,9 +410,8 @@ class PyBulletBackend:
 
     def _drive_joints(self) -> None:
         """Servo mode: the servo's joint state at this physics step, written into PyBullet."""
-        self.servo.advance(self.t)
-        state = self.servo.state_at(self.t)
-        p.resetJointStatesMultiDof(self._robot_id, self._joints, [[x] for x in state.q], [[x] for x in state.qd],
+        q, qd = self.servo.sample(self.t)
+        p.resetJointStatesMultiDof(self._robot_id, self._joints, [[x] for x in q], [[x] for x in qd],
                                    physicsClientId=self.client)
 
     def _sample_sensors(self) -> None:
@@ -402,21 +421,41 @@ class PyBulletBackend:
         if js is not None and js.next_due <= self.t + 1e-12:
             while js.next_due <= self.t + 1e-12:
                 if self.servo is not None:
-                    t_sample = max(js.next_due, 0.0)
-                    self.servo.advance(t_sample)
-                    s = self.servo.state_at(t_sample)
-                    js.sample(np.array(s.q), np.array(s.qd))
+                    js.sample(*self.servo.sample(max(js.next_due, 0.0)))
                 else:
                     q, qd = self._joint_state()
                     js.sample(q, qd)
         ps = self.proximity_sensor
         if ps is not None and ps.next_due <= self.t + 1e-12:
             pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=self.client)
-            q, _ = self._joint_state()
-            head_pos, head_rot = self.robot.fk(q)
-            inside = bool(self.robot.in_pocket(np.asarray(pos), head_pos, head_rot, self.robot.proximity_volume))
+            if self._head_surely_beyond(pos, self._proximity_radius):
+                inside = False
+            else:
+                head_pos, head_rot = self._head_pose()
+                inside = bool(self.robot.in_pocket(np.asarray(pos), head_pos, head_rot, self.robot.proximity_volume))
             while ps.next_due <= self.t + 1e-12:
                 ps.sample(inside)
+
+    def _head_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """The head pose now (FK of the true joint state); remembered for
+        :meth:`_head_surely_beyond`."""
+        head_pos, head_rot = self.robot.fk(self._joint_state()[0])
+        self._head_seen = (self.t, *head_pos.tolist())
+        return head_pos, head_rot
+
+    def _head_surely_beyond(self, point, radius: float) -> bool:
+        """True only when ``point`` (3,) is certainly farther than ``radius`` (m) from the head
+        origin now: farther from the last computed head position than ``radius`` plus the
+        farthest the head can have moved since (``_head_speed_bound`` x the elapsed time). A
+        cheap exact gate in front of forward kinematics (servo mode, whose joint speeds never
+        exceed the URDF limits; with PD motors it never gates)."""
+        seen = self._head_seen
+        if seen is None or self.servo is None:
+            return False
+        t, hx, hy, hz = seen
+        reach = radius + self._head_speed_bound * (self.t - t) + 1e-6
+        dx, dy, dz = point[0] - hx, point[1] - hy, point[2] - hz
+        return dx * dx + dy * dy + dz * dz > reach * reach
 
     def _capture_due(self) -> None:
         """Camera frames due by now, with the ball state extrapolated back to each frame time."""
@@ -445,9 +484,9 @@ class PyBulletBackend:
                     return True
                 past = [h + 1e-5 * (e - s) for h, s, e in zip(hit[3], start, end)]
                 hit = p.rayTestBatch([past], [end], physicsClientId=c)[0]
-        if not self.pocket.mesh:
+        if not self.pocket.mesh or self._head_surely_beyond(ball_pos, OCCLUSION_GATE_M):
             return False
-        head_pos, head_rot = self.robot.fk(self._joint_state()[0])
+        head_pos, head_rot = self._head_pose()
         rel = ball_pos - head_pos
         if float(rel @ rel) > OCCLUSION_GATE_M**2:
             return False
@@ -458,9 +497,8 @@ class PyBulletBackend:
     def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint state now: the servo's (the arm follows it exactly), else PyBullet's."""
         if self.servo is not None:
-            self.servo.advance(self.t)
-            s = self.servo.state_at(self.t)
-            return np.array(s.q), np.array(s.qd)
+            q, qd = self.servo.sample(self.t)
+            return np.array(q), np.array(qd)
         states = p.getJointStates(self._robot_id, self._joints, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
@@ -486,6 +524,7 @@ class PyBulletBackend:
         v, _ = p.getBaseVelocity(self._ball_id, physicsClientId=c)
         q, qd = self._joint_state()
         head_pos, head_rot = self.robot.fk(q)
+        self._head_seen = (self.t, *head_pos.tolist())
         ball_pos = np.asarray(pos)
         in_pocket = bool(self.robot.in_pocket(ball_pos, head_pos, head_rot))
         touched = self.pocket.take_contacts()

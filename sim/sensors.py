@@ -40,6 +40,7 @@ from harness.validation import require_choice, require_ranges
 JOINT_SENSOR_MODELS = ("ideal", "encoder")
 PROXIMITY_MODELS = ("truth", "sensor")
 _EPS_T = 1e-9
+_BLOCK = 256  # samples' variates drawn per call of the generator
 
 
 def _check_ranges(prefix: str, obj, ranges: dict[str, tuple[float, float]]) -> None:
@@ -115,6 +116,8 @@ class JointSensor:
         self._samples: list[JointReading] = []
         self._m = 0
         self._rng = np.random.default_rng(0)
+        self._noise = np.empty((0, 2 * n_joints))
+        self._noise_i = 0
 
     def reset(self, rng: np.random.Generator, q0, t0: float = 0.0) -> None:
         """New trial; the robot has rested at ``q0`` before ``t0``. Draws the grid phase."""
@@ -126,6 +129,7 @@ class JointSensor:
         m0 = math.floor((t0 - self.cfg.latency_s - self.phase_s) / period + _EPS_T)
         self._samples = []
         self._m = m0
+        self._noise_i = len(self._noise)  # nothing drawn yet from this trial's stream
         q0, zeros = np.asarray(q0, dtype=float), np.zeros(self.n)
         self.sample(q0, zeros)
         while self.next_due <= t0 + _EPS_T:  # samples taken at rest, still in transit at t0
@@ -138,9 +142,17 @@ class JointSensor:
 
     def sample(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Take the due sample of the true state ``q, qd`` (7,) at :attr:`next_due`."""
-        noise = self._rng.standard_normal(2 * self.n)
-        q_meas = np.asarray(q, dtype=float) + self.cfg.position_sigma * noise[: self.n]
-        qd_meas = np.asarray(qd, dtype=float) + self.cfg.velocity_sigma * noise[self.n:]
+        if self._noise_i == len(self._noise):
+            # the sample's 2 n normals, drawn ahead in blocks: the same variates, in the same
+            # order, as one standard_normal(2 n) per sample (tests/test_sensors.py)
+            block = self._rng.standard_normal((_BLOCK, 2 * self.n))
+            block[:, : self.n] *= self.cfg.position_sigma
+            block[:, self.n:] *= self.cfg.velocity_sigma
+            self._noise, self._noise_i = block, 0
+        noise = self._noise[self._noise_i]
+        self._noise_i += 1
+        q_meas = np.asarray(q, dtype=float) + noise[: self.n]
+        qd_meas = np.asarray(qd, dtype=float) + noise[self.n:]
         q_meas.setflags(write=False)  # handed to several observations
         qd_meas.setflags(write=False)
         self._samples.append(JointReading(stamp=self.next_due, q=q_meas, qd=qd_meas))
@@ -168,12 +180,15 @@ class ProximitySensor:
         self._present: list[bool] = []
         self._m = 0
         self._false_negatives = 0
+        self._uniforms: list[float] = []
+        self._uniform_i = 0
 
     def reset(self, rng: np.random.Generator) -> None:
         self._rng = rng
         self._stamps, self._present = [], []
         self._m = 0
         self._false_negatives = 0
+        self._uniforms, self._uniform_i = [], 0
 
     @property
     def next_due(self) -> float:
@@ -181,7 +196,10 @@ class ProximitySensor:
 
     def sample(self, ball_in_volume: bool) -> None:
         """Take the due sample, the ball's centre being in the detection volume or not."""
-        u = float(self._rng.random())  # one variate per sample, whatever the ball does
+        if self._uniform_i == len(self._uniforms):  # drawn ahead: the same stream as one random() per sample
+            self._uniforms, self._uniform_i = self._rng.random(_BLOCK).tolist(), 0
+        u = self._uniforms[self._uniform_i]  # one variate per sample, whatever the ball does
+        self._uniform_i += 1
         present = bool(ball_in_volume) and u >= self.cfg.false_negative_prob
         if ball_in_volume and not present:
             self._false_negatives += 1

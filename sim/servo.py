@@ -50,6 +50,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 from harness.validation import require_choice, require_ranges
 
 ACTUATOR_MODELS = ("pd", "servo")
@@ -131,6 +134,7 @@ class ServoCounts:
     limited_ticks: int
 
 
+@njit(cache=True)
 def loop_step(e0: float, ed0: float, rd: float, w: float, k_ff: float, h: float, decay: float) -> tuple[float, float, float]:
     """Exact step of the linear loop over ``h`` with a constant reference slope ``rd``.
 
@@ -146,12 +150,161 @@ def loop_step(e0: float, ed0: float, rd: float, w: float, k_ff: float, h: float,
     return e1, ed1, a1
 
 
+# -- compiled kernels -------------------------------------------------------------------------
+# The servo's whole state lives in one float64 buffer (numba's per-argument call overhead is
+# ~0.3 us, so one array argument instead of a dozen); layout, with n joints:
+#   header (_HEADER floats, indices _T0 ..), then
+#   joints  n x 9: lo, hi, qd_max, qdd_max, jerk_max h, w_c^2, 2 w_c, model q, model qd
+#   out     2 x n: the joint state written by _state (q row, qd row)
+#   cmds    cap_cmd x (1 + 2 n): t_e, q_c, qd_c, sorted by t_e; rows < _NEXT are applied
+#   hist    (cap_ticks + 1) x 3 n: per tick k the joint's q, qd at t_k and its qdd over the tick
+_T0, _H, _W, _DECAY, _KFF, _NCMD, _NEXT, _REF, _NTICK, _LIMITED, _CAPT, _CAPC, _N = range(13)
+_HEADER = 16
+_JCOLS = 9
+
+
+@njit(cache=True, inline="always")
+def _pymin(a, b):
+    return b if b < a else a  # Python's min(a, b): the first of equal values
+
+
+@njit(cache=True, inline="always")
+def _pymax(a, b):
+    return b if b > a else a
+
+
+@njit(cache=True)
+def _views(buf):
+    n = int(buf[_N])
+    cap_c, cap_t = int(buf[_CAPC]), int(buf[_CAPT])
+    o = _HEADER
+    joints = buf[o:o + n * _JCOLS].reshape(n, _JCOLS)
+    o += n * _JCOLS
+    out = buf[o:o + 2 * n].reshape(2, n)
+    o += 2 * n
+    cmds = buf[o:o + cap_c * (1 + 2 * n)].reshape(cap_c, 1 + 2 * n)
+    o += cap_c * (1 + 2 * n)
+    hist = buf[o:o + (cap_t + 1) * 3 * n].reshape(cap_t + 1, 3 * n)
+    return n, joints, out, cmds, hist
+
+
+@njit(cache=True)
+def _tick(buf, joints, cmds, hist, n, k):
+    """Integrate tick ``k`` (see the module docstring); the same float operations, in the same
+    order, as the plain-Python model this replaced (tests/test_servo.py checks the compiled
+    kernel against its interpreted self bit for bit)."""
+    t0, h, w, decay, k_ff = buf[_T0], buf[_H], buf[_W], buf[_DECAY], buf[_KFF]
+    t_k = t0 + k * h
+    n_cmd, nxt, ref = int(buf[_NCMD]), int(buf[_NEXT]), int(buf[_REF])
+    while nxt < n_cmd and cmds[nxt, 0] <= t_k + _EPS_T:
+        ref = nxt
+        nxt += 1
+    buf[_NEXT], buf[_REF] = nxt, ref
+    t_e = cmds[ref, 0]
+    dt_ref = t_k - t_e
+    limited = False
+    for i in range(n):
+        lo, hi, v_max, a_max, da_max, c_p, c_d = (joints[i, 0], joints[i, 1], joints[i, 2], joints[i, 3],
+                                                  joints[i, 4], joints[i, 5], joints[i, 6])
+        a_prev = hist[k - 1, 2 * n + i] if k > 0 else 0.0
+        rd = cmds[ref, 1 + n + i]
+        r = cmds[ref, 1 + i] + rd * dt_ref
+        if r > hi:
+            r, rd = hi, 0.0
+        elif r < lo:
+            r, rd = lo, 0.0
+        qm0, vm0 = joints[i, 7], joints[i, 8]
+        e1, ed1, _ = loop_step(r - qm0, rd - vm0, rd, w, k_ff, h, decay)
+        qm1, vm1 = r + rd * h - e1, rd - ed1
+        joints[i, 7], joints[i, 8] = qm1, vm1
+        q, v = hist[k, i], hist[k, n + i]
+        a = (vm1 - vm0) / h  # the model's mean acceleration over the tick
+        on_model = abs(q - qm0) <= _ON_MODEL and abs(v - vm0) <= _ON_MODEL
+        if not on_model:
+            a += c_p * (qm0 - q) + c_d * (vm0 - v)
+        # approach the velocity limit with the acceleration ramping to zero at half the jerk
+        # limit (|a| <= sqrt(jerk_max (qd_max - |qd|)) while it pushes |qd| up; the other
+        # half is the discrete tick's margin), then the jerk limit on the change per tick
+        a_cap = math.sqrt((da_max / h) * _pymax(v_max - abs(v), 0.0))
+        if v >= 0.0:
+            a = _pymin(_pymin(_pymax(a, -a_max), a_max), a_cap)
+        else:
+            a = _pymin(_pymax(_pymax(a, -a_max), -a_cap), a_max)
+        a_lim = _pymin(_pymax(a, a_prev - da_max), a_prev + da_max)
+        v1 = v + a_lim * h
+        if v1 > v_max:
+            a_lim, v1 = (v_max - v) / h, v_max
+        elif v1 < -v_max:
+            a_lim, v1 = (-v_max - v) / h, -v_max
+        q1 = q + (v + v1) * 0.5 * h
+        if on_model and a_lim == a and lo <= qm1 <= hi:
+            q1, v1 = qm1, vm1  # on the model: stay on it exactly
+        else:
+            limited = True
+            if q1 > hi:
+                q1, v1 = hi, 0.0
+            elif q1 < lo:
+                q1, v1 = lo, 0.0
+        hist[k + 1, i] = q1
+        hist[k + 1, n + i] = v1
+        hist[k, 2 * n + i] = a_lim
+    if limited:
+        buf[_LIMITED] += 1.0
+
+
+@njit(cache=True)
+def _advance(buf, t):
+    """Integrate every tick that starts before ``t`` (capacity checked by the caller)."""
+    n, joints, out, cmds, hist = _views(buf)
+    t0, h = buf[_T0], buf[_H]
+    k = int(buf[_NTICK])
+    while t0 + k * h < t - _EPS_T:
+        _tick(buf, joints, cmds, hist, n, k)
+        k += 1
+        buf[_NTICK] = k
+
+
+@njit(cache=True)
+def _state(buf, t):
+    """Joint state at ``t`` into the buffer's out rows; False beyond the integrated span."""
+    n, joints, out, cmds, hist = _views(buf)
+    t0, h = buf[_T0], buf[_H]
+    k = int(math.floor((t - t0) / h + _EPS_T))
+    m = int(buf[_NTICK])
+    if k < 0 or k >= m:
+        if k < 0:
+            j = 0
+        elif k == m and abs(t - (t0 + m * h)) <= _EPS_T:
+            j = m
+        else:
+            return False
+        for i in range(n):
+            out[0, i] = hist[j, i]
+            out[1, i] = hist[j, n + i]
+        return True
+    tau = t - (t0 + k * h)
+    t2 = 0.5 * tau * tau
+    for i in range(n):
+        q, v, a = hist[k, i], hist[k, n + i], hist[k, 2 * n + i]
+        out[0, i] = q + v * tau + a * t2
+        out[1, i] = v + a * tau
+    return True
+
+
+@njit(cache=True)
+def _advance_state(buf, t):
+    _advance(buf, t)
+    return _state(buf, t)
+
+
 class Servo:
     """The per-trial servo state: a command queue, the loop's motion and the joint's.
 
     ``command`` / ``issue`` queue a reference by its effective time; ``advance(t)`` runs every
     tick before ``t``; ``state_at(t)`` evaluates the joint trajectory at any time from the
-    trial's start to the latest tick's end.
+    trial's start to the latest tick's end; ``sample(t)`` does both and returns the state as
+    plain-float lists without building a :class:`JointState` (the backend's per-step path).
+    The integration runs in compiled kernels (numba) over one preallocated buffer.
     """
 
     def __init__(self, cfg: ActuatorConfig, limits: ServoLimits):
@@ -160,39 +313,75 @@ class Servo:
         n = len(limits.q_min)
         self.n = n
         self.h = 1.0 / cfg.tick_hz
-        self._w = 2.0 * math.pi * cfg.bandwidth_hz
-        self._decay = math.exp(-self._w * self.h)
-        self._rows = tuple(zip(limits.q_min, limits.q_max, limits.qd_max, limits.qdd_max,
-                               (j * self.h for j in limits.jerk_max)))
+        w = 2.0 * math.pi * cfg.bandwidth_hz
         # the correction toward the model, critically damped at w_c = min(w, jerk_max / qdd_max)
         # per joint: no faster than the drive can ramp its acceleration (1 / w_c >= the time to
         # full acceleration), else the correction and the jerk limit limit-cycle
-        w_c = [min(self._w, j / a) for j, a in zip(limits.jerk_max, limits.qdd_max)]
-        self._rows = tuple((*row, wc * wc, 2.0 * wc) for row, wc in zip(self._rows, w_c))
+        w_c = [min(w, j / a) for j, a in zip(limits.jerk_max, limits.qdd_max)]
+        self._joint_table = [
+            [lo, hi, v, a, j * self.h, wc * wc, 2.0 * wc]
+            for lo, hi, v, a, j, wc in zip(limits.q_min, limits.q_max, limits.qd_max, limits.qdd_max,
+                                           limits.jerk_max, w_c)
+        ]
+        self._params = (self.h, w, math.exp(-w * self.h), cfg.velocity_feedforward)
+        self._allocate(cap_ticks=4096, cap_cmds=256)
         self.reset([0.0] * n)
+
+    def _allocate(self, cap_ticks: int, cap_cmds: int) -> None:
+        """(Re)allocate the state buffer, keeping the header, joints, commands and history."""
+        n = self.n
+        size = _HEADER + n * _JCOLS + 2 * n + cap_cmds * (1 + 2 * n) + (cap_ticks + 1) * 3 * n
+        buf = np.zeros(size)
+        old = getattr(self, "_buf", None)
+        buf[_N], buf[_CAPT], buf[_CAPC] = n, cap_ticks, cap_cmds
+        if old is not None:
+            buf[:_CAPT] = old[:_CAPT]  # the header up to the capacities
+        self._buf = buf
+        _, joints, out, cmds, hist = _views(buf)
+        if old is not None:
+            _, o_joints, _, o_cmds, o_hist = _views(old)
+            joints[:] = o_joints
+            cmds[: len(o_cmds)] = o_cmds
+            hist[: len(o_hist)] = o_hist
+        self._joints, self._out, self._cmds, self._hist = joints, out, cmds, hist
+        self._cap_ticks, self._cap_cmds = cap_ticks, cap_cmds
+        self._t_limit = buf[_T0] + (cap_ticks - 2) * self.h
 
     def reset(self, q0, t0: float = 0.0) -> None:
         """Robot at rest at ``q0`` (7,), holding ``q0``; the tick grid starts at ``t0``."""
         q0 = [float(x) for x in q0]
-        zeros = [0.0] * self.n
+        n, buf = self.n, self._buf
         self.t0 = float(t0)
-        self._pending: list[tuple[float, list[float], list[float]]] = []
-        self._ref = (self.t0, q0, zeros)  # (t_e, q_c, qd_c) in force
-        self._model_q, self._model_qd = list(q0), list(zeros)  # the linear loop's motion
-        # the joint, per tick k: its state at t_k and its acceleration over [t_k, t_k + h]
-        self._q, self._qd = [q0], [zeros]
-        self._qdd: list[list[float]] = []
-        self._a_prev = zeros
-        self._limited = 0
+        buf[_T0] = self.t0
+        buf[_H], buf[_W], buf[_DECAY], buf[_KFF] = self._params
+        buf[_NCMD], buf[_NEXT], buf[_REF], buf[_NTICK], buf[_LIMITED] = 1, 1, 0, 0, 0
+        self._t_limit = self.t0 + (self._cap_ticks - 2) * self.h
+        self._joints[:, :7] = self._joint_table
+        self._joints[:, 7] = q0  # the linear loop's motion starts at rest on q0
+        self._joints[:, 8] = 0.0
+        self._cmds[0, 0] = self.t0  # the reference in force: hold q0
+        self._cmds[0, 1:1 + n] = q0
+        self._cmds[0, 1 + n:] = 0.0
+        self._hist[0, :n] = q0
+        self._hist[0, n:] = 0.0
 
     # -- input ---------------------------------------------------------------------------------
     def command(self, t_effective: float, q, qd) -> None:
         """Queue the reference ``(q, qd)`` (7,) taking effect at ``t_effective`` (s)."""
-        item = (float(t_effective), [float(x) for x in q], [float(x) for x in qd])
-        i = len(self._pending)
-        while i > 0 and self._pending[i - 1][0] > item[0]:
+        buf = self._buf
+        n_cmd, nxt = int(buf[_NCMD]), int(buf[_NEXT])
+        if n_cmd == self._cap_cmds:
+            self._allocate(self._cap_ticks, 2 * self._cap_cmds)
+            buf = self._buf
+        t_e, cmds = float(t_effective), self._cmds
+        i = n_cmd
+        while i > nxt and cmds[i - 1, 0] > t_e:  # after any queued command of the same time
             i -= 1
-        self._pending.insert(i, item)
+        cmds[i + 1:n_cmd + 1] = cmds[i:n_cmd].copy()
+        cmds[i, 0] = t_e
+        cmds[i, 1:1 + self.n] = [float(x) for x in q]
+        cmds[i, 1 + self.n:] = [float(x) for x in qd]
+        buf[_NCMD] = n_cmd + 1
 
     def issue(self, t_issue: float, q, qd) -> float:
         """Queue a command issued at ``t_issue``; returns its effective time (+ dead time)."""
@@ -202,91 +391,41 @@ class Servo:
 
     # -- integration ---------------------------------------------------------------------------
     def counts(self) -> ServoCounts:
-        return ServoCounts(ticks=len(self._qdd), limited_ticks=self._limited)
+        return ServoCounts(ticks=int(self._buf[_NTICK]), limited_ticks=int(self._buf[_LIMITED]))
+
+    def _reserve(self, t: float) -> None:
+        cap = self._cap_ticks
+        while self.t0 + (cap - 2) * self.h < t:
+            cap *= 2
+        self._allocate(cap, self._cap_cmds)
 
     def advance(self, t: float) -> None:
         """Integrate every tick that starts before ``t``, so that :meth:`state_at` can answer
         for ``t``. A tick starting exactly at ``t`` is left for later: a command that takes
         effect at ``t`` may still be queued."""
-        h, t0 = self.h, self.t0
-        while t0 + len(self._qdd) * h < t - _EPS_T:
-            self._tick(t0 + len(self._qdd) * h)
+        if t > self._t_limit:
+            self._reserve(t)
+        _advance(self._buf, t)
 
-    def _tick(self, t_k: float) -> None:
-        pending = self._pending
-        while pending and pending[0][0] <= t_k + _EPS_T:
-            self._ref = pending.pop(0)
-        t_e, q_c, qd_c = self._ref
-        dt_ref = t_k - t_e
-        h, w, decay, k_ff = self.h, self._w, self._decay, self.cfg.velocity_feedforward
-        q0, qd0, a_prev = self._q[-1], self._qd[-1], self._a_prev
-        mq, mqd = self._model_q, self._model_qd
-        q_next, qd_next, acc = [], [], []
-        limited = False
-        for i, (lo, hi, v_max, a_max, da_max, c_p, c_d) in enumerate(self._rows):
-            rd = qd_c[i]
-            r = q_c[i] + rd * dt_ref
-            if r > hi:
-                r, rd = hi, 0.0
-            elif r < lo:
-                r, rd = lo, 0.0
-            qm0, vm0 = mq[i], mqd[i]
-            e1, ed1, _ = loop_step(r - qm0, rd - vm0, rd, w, k_ff, h, decay)
-            qm1, vm1 = r + rd * h - e1, rd - ed1
-            mq[i], mqd[i] = qm1, vm1
-            q, v = q0[i], qd0[i]
-            a = (vm1 - vm0) / h  # the model's mean acceleration over the tick
-            on_model = abs(q - qm0) <= _ON_MODEL and abs(v - vm0) <= _ON_MODEL
-            if not on_model:
-                a += c_p * (qm0 - q) + c_d * (vm0 - v)
-            # approach the velocity limit with the acceleration ramping to zero at half the jerk
-            # limit (|a| <= sqrt(jerk_max (qd_max - |qd|)) while it pushes |qd| up; the other
-            # half is the discrete tick's margin), then the jerk limit on the change per tick
-            a_cap = math.sqrt((da_max / h) * max(v_max - abs(v), 0.0))
-            if v >= 0.0:
-                a = min(max(a, -a_max), a_max, a_cap)
-            else:
-                a = min(max(a, -a_max, -a_cap), a_max)
-            a_lim = min(max(a, a_prev[i] - da_max), a_prev[i] + da_max)
-            v1 = v + a_lim * h
-            if v1 > v_max:
-                a_lim, v1 = (v_max - v) / h, v_max
-            elif v1 < -v_max:
-                a_lim, v1 = (-v_max - v) / h, -v_max
-            q1 = q + (v + v1) * 0.5 * h
-            if on_model and a_lim == a and lo <= qm1 <= hi:
-                q1, v1 = qm1, vm1  # on the model: stay on it exactly
-            else:
-                limited = True
-                if q1 > hi:
-                    q1, v1 = hi, 0.0
-                elif q1 < lo:
-                    q1, v1 = lo, 0.0
-            q_next.append(q1)
-            qd_next.append(v1)
-            acc.append(a_lim)
-        self._limited += limited
-        self._qdd.append(acc)
-        self._a_prev = acc
-        self._q.append(q_next)
-        self._qd.append(qd_next)
+    def sample(self, t: float) -> tuple[list[float], list[float]]:
+        """:meth:`advance` to ``t``, then the joint state at ``t``: (q, qd) as float lists (7,)."""
+        if t > self._t_limit:
+            self._reserve(t)
+        if not _advance_state(self._buf, t):
+            raise ValueError(f"servo state at t={t} s outside the integrated span")
+        out = self._out
+        return out[0].tolist(), out[1].tolist()
 
     # -- output --------------------------------------------------------------------------------
     def state_at(self, t: float) -> JointState:
         """Joint state at ``t`` (within the integrated span; call :meth:`advance` first)."""
-        k = int(math.floor((t - self.t0) / self.h + _EPS_T))
-        n = len(self._qdd)
-        if k < 0:
-            return JointState(t, tuple(self._q[0]), tuple(self._qd[0]))
-        if k >= n:
-            if k == n and abs(t - (self.t0 + n * self.h)) <= _EPS_T:
-                return JointState(t, tuple(self._q[n]), tuple(self._qd[n]))
+        if not _state(self._buf, t):
             raise ValueError(f"servo state at t={t} s requested beyond the integrated span (advance first)")
-        tau = t - (self.t0 + k * self.h)
-        q, v, a = self._q[k], self._qd[k], self._qdd[k]
-        t2 = 0.5 * tau * tau
-        return JointState(
-            t,
-            tuple(q[i] + v[i] * tau + a[i] * t2 for i in range(self.n)),
-            tuple(v[i] + a[i] * tau for i in range(self.n)),
-        )
+        return JointState(t, tuple(self._out[0].tolist()), tuple(self._out[1].tolist()))
+
+    @property
+    def history(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of the integrated ticks: q, qd at each tick start (m+1, 7), qdd over each (m, 7)."""
+        m, n = int(self._buf[_NTICK]), self.n
+        hist = self._hist
+        return hist[: m + 1, :n].copy(), hist[: m + 1, n:2 * n].copy(), hist[:m, 2 * n:].copy()

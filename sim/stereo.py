@@ -323,12 +323,14 @@ class StereoPerception:
 
     def frame_times(self, t_start: float, t_end: float) -> np.ndarray:
         """Capture times in (t_start, t_end] on the frame grid ``phase + n / rate_hz``."""
-        rate = self.cfg.rate_hz
-        n0 = math.floor((t_start - self.phase_s) * rate + 1e-9) + 1
-        n1 = math.floor((t_end - self.phase_s) * rate + 1e-9)
-        if n1 < n0:
-            return np.empty(0)
-        return self.phase_s + np.arange(n0, n1 + 1) / rate
+        return np.array(self.frame_list(t_start, t_end), dtype=float)
+
+    def frame_list(self, t_start: float, t_end: float) -> list[float]:
+        """:meth:`frame_times` as a list of floats (the backend's per-tick call)."""
+        rate, phase = self.cfg.rate_hz, self.phase_s
+        n0 = math.floor((t_start - phase) * rate + 1e-9) + 1
+        n1 = math.floor((t_end - phase) * rate + 1e-9)
+        return [phase + n / rate for n in range(n0, n1 + 1)]
 
     def capture(self, t: float, p_true: np.ndarray, v_true: np.ndarray, occluded: bool) -> None:
         """A frame captured at ``t`` of the true ball; available at ``t + latency``."""

@@ -117,9 +117,7 @@ def test_limits_are_respected_and_a_saturated_step_settles_without_limit_cycle()
     servo.command(0.0, target_beyond, np.zeros(7))
     servo.advance(4.0)
     h = servo.h
-    q = np.array(servo._q)
-    qd = np.array(servo._qd)
-    qdd = np.array(servo._qdd)
+    q, qd, qdd = servo.history
     assert np.all(q >= ROBOT.q_min - 1e-12) and np.all(q <= ROBOT.q_max + 1e-12)
     assert np.all(np.abs(qd) <= np.array(limits.qd_max) * (1 + 1e-9))
     assert np.all(np.abs(qdd) <= np.array(limits.qdd_max) * (1 + 1e-9))

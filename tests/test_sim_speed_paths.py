@@ -1,0 +1,151 @@
+"""The simulator's fast paths give the same numbers as the plain model they replace: the compiled
+servo kernels against their interpreted selves, the sensors' block-drawn variates against one
+draw per sample, the head-distance gate against forward kinematics; and ``backend=sim`` takes
+every default from the dataclasses (issue 10)."""
+
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+from omegaconf import OmegaConf
+
+from harness.robot import load_robot
+from sim.backend import SimConfig, head_speed_bound
+from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
+
+ROOT = Path(__file__).resolve().parent.parent
+ROBOT = load_robot()
+
+# A servo run with limits, late commands and commands between ticks; prints its trajectory.
+SERVO_RUN = r"""
+import json, sys
+import numpy as np
+from harness.robot import load_robot
+from sim.servo import ActuatorConfig, Servo, ServoLimits
+robot = load_robot()
+rng = np.random.default_rng(11)
+servo = Servo(ActuatorConfig(dead_time_s=0.0371, bandwidth_hz=13.0, velocity_feedforward=0.7),
+              ServoLimits.from_robot(robot, 1.0, 0.5))
+servo.reset(robot.home)
+t, out = 0.0, []
+for k in range(300):
+    if rng.random() < 0.25:
+        servo.issue(t + rng.uniform(-0.01, 0.013), robot.home + rng.normal(0, 1.0, 7), rng.normal(0, 2.0, 7))
+    t += float(rng.choice([1 / 600, 1 / 1200, 0.004]))
+    q, qd = servo.sample(t)
+    out.append([x.hex() for x in q + qd])
+out.append([servo.counts().ticks, servo.counts().limited_ticks])
+print(json.dumps(out))
+"""
+
+
+def _servo_run(disable_jit: bool) -> list:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_DISABLE_JIT="1" if disable_jit else "0")
+    res = subprocess.run([sys.executable, "-c", SERVO_RUN], env=env, cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_compiled_servo_is_bit_identical_to_its_interpreted_kernels():
+    """Numba must not reorder or fuse the float operations (no fastmath, no FMA contraction):
+    the same source run by the interpreter gives the same bits, limits and late commands included."""
+    compiled, interpreted = _servo_run(False), _servo_run(True)
+    assert compiled[-1][1] > 0, "the run should hit a limit"
+    assert compiled == interpreted
+
+
+def test_joint_sensor_block_draws_equal_one_draw_per_sample():
+    cfg = JointSensorConfig(position_sigma=1e-3, velocity_sigma=1e-2)
+    sensor = JointSensor(cfg)
+    sensor.reset(np.random.default_rng(5), np.zeros(7))
+    n_rest = len(sensor._samples)  # taken at rest by reset
+    for k in range(600):  # past two blocks of variates
+        sensor.sample(np.full(7, 0.1 * k), np.ones(7))
+    ref = np.random.default_rng(5)
+    ref.random()  # the phase draw
+    for i, reading in enumerate(sensor._samples):
+        noise = ref.standard_normal(14)
+        k = i - n_rest
+        q, qd = (np.zeros(7), np.zeros(7)) if k < 0 else (np.full(7, 0.1 * k), np.ones(7))
+        np.testing.assert_array_equal(reading.q, q + cfg.position_sigma * noise[:7])
+        np.testing.assert_array_equal(reading.qd, qd + cfg.velocity_sigma * noise[7:])
+
+
+def test_proximity_block_draws_equal_one_draw_per_sample():
+    sensor = ProximitySensor(ProximityConfig(false_negative_prob=0.5))
+    sensor.reset(np.random.default_rng(9))
+    for _ in range(700):
+        sensor.sample(True)
+    ref = np.random.default_rng(9)
+    assert sensor._present == [float(ref.random()) >= 0.5 for _ in range(700)]
+
+
+def test_head_speed_bound_bounds_the_head_speed_within_the_velocity_limits():
+    bound = head_speed_bound(ROBOT)
+    rng = np.random.default_rng(2)
+    worst = 0.0
+    for _ in range(2000):
+        q = rng.uniform(ROBOT.q_min, ROBOT.q_max)
+        qd = ROBOT.qd_max * rng.choice([-1.0, 1.0], 7)
+        v, _ = ROBOT.head_velocity(q, qd)
+        worst = max(worst, float(np.linalg.norm(v)))
+    assert worst <= bound
+    assert worst > 0.3 * bound, "the bound should not be vacuous"
+
+
+def test_head_gate_never_skips_a_ball_inside_the_proximity_volume():
+    """The proximity gate answers "surely outside" only where forward kinematics agrees."""
+    from harness.ball import LACROSSE
+    from harness.protocols import Command
+    from harness.throws import ThrowerConfig, make_ledger
+    from sim.backend import PyBulletBackend
+
+    backend = PyBulletBackend(SimConfig(), robot=ROBOT)
+    gated = exact_inside = 0
+    try:
+        throw = make_ledger(ThrowerConfig(), 0, 1, ROBOT.workspace(), LACROSSE)[0]
+        backend.reset(throw)
+        rng = np.random.default_rng(4)
+        for k in range(40):
+            backend.step(Command(q=ROBOT.home + rng.normal(0, 0.3, 7), qd=rng.normal(0, 1.0, 7)))
+            head_pos, head_rot = ROBOT.fk(backend._joint_state()[0])
+            for offset in rng.normal(0, 0.4, (20, 3)):
+                point = head_pos + offset
+                inside = ROBOT.in_pocket(point, head_pos, head_rot, ROBOT.proximity_volume)
+                near = np.linalg.norm(offset) <= backend._proximity_radius
+                if backend._head_surely_beyond(point.tolist(), backend._proximity_radius):
+                    gated += 1
+                    assert not inside and not near
+                exact_inside += inside
+    finally:
+        backend.close()
+    assert gated > 100 and exact_inside > 0
+
+
+def test_sim_yaml_sets_no_default_and_documents_every_key():
+    """conf/backend/sim.yaml carries the name and comments only; SimConfig and its nested
+    dataclasses hold every value, and the YAML's comments name every key."""
+    path = ROOT / "conf" / "backend" / "sim.yaml"
+    assert set(yaml.safe_load(path.read_text())) == {"defaults", "name"}
+    from tests.test_config import composed
+
+    composed_backend = OmegaConf.to_container(composed("backend=sim").backend)
+    assert composed_backend.pop("_target_") == "sim.backend.PyBulletBackend"
+    assert composed_backend == dataclasses.asdict(SimConfig())
+    text = path.read_text()
+
+    def keys(obj, prefix=""):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):
+                yield from keys(value, f"{f.name}.")
+            else:
+                yield f.name
+
+    undocumented = [k for k in keys(SimConfig()) if k not in text and not (k.startswith("rig_") and "rig_*" in text)]
+    assert undocumented == []
