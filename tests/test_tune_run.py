@@ -133,3 +133,20 @@ def test_committed_tuned_files_apply_to_harness_runs():
         assert run.controller.name == values.pop("name") and run.controller.name.endswith("_tuned")
         for key, value in values.items():
             assert getattr(run.controller, key) == value, (name, key)
+
+
+def test_tuned_controller_options_equal_the_tuned_files_and_are_paper_rows():
+    """controller=sqp_tuned / hybrid_tuned are controller=sqp|hybrid +tune/tuned=sqp_cma|hybrid_switch
+    as one option, and +experiment=paper lists both beside the plain controllers."""
+    from harness.config import register, validate
+
+    register()
+    for option, base, tuned in (("sqp_tuned", "sqp", "sqp_cma"), ("hybrid_tuned", "hybrid", "hybrid_switch")):
+        with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+            a = validate(compose(config_name="config", overrides=[f"controller={option}"])).controller
+            b = validate(compose(config_name="config", overrides=[f"controller={base}", f"+tune/tuned={tuned}"])).controller
+        assert a == b and a.name.endswith("_tuned")
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        paper = compose(config_name="config", overrides=["+experiment=paper"], return_hydra_config=True)
+    rows = str(paper.hydra.sweeper.params.controller).split(",")
+    assert {"sqp", "sqp_tuned", "bgs", "hybrid", "hybrid_tuned"} <= set(rows)

@@ -1,12 +1,13 @@
 # @package _global_
-# The same task as sqp_cma (SQP weights + timing, catch objective, mechanical thrower) with BGS,
-# for the CMA-ES vs BGS comparison at equal episode budgets (8 candidates x 4 throws / iteration).
+# The same task as sqp_cma (credible world, SQP weights + timing + cradle, catch objective,
+# mechanical thrower) with BGS, for the CMA-ES vs BGS comparison at equal episode budgets
+# (8 candidates x 8 throws per iteration, the same held-out evaluations).
 #   python -m harness.tune tune=sqp_bgs
 defaults:
   - override /controller: sqp
 
 controller:
-  latency_mode: modelled   # every solve charged modelled_solve_s: rollouts replay bit for bit
+  latency_mode: paper      # as sqp_cma
 
 tune:
   strategy: bgs
@@ -17,13 +18,16 @@ tune:
     top_k: 4
     seed: 1
   objective:
-    kind: reward
+    kind: catch
   tunable:
     _target_: controllers.sqp.tunable.SQPTunable
-    params: [w_p, w_v, lam, v_c, command_lead_s, replan_stop_s]
+    params: [w_p, w_v, lam, v_c, command_lead_s, replan_stop_s, cradle_t_s, cradle_k_v]
+    bounds:
+      command_lead_s: [0.0, 0.1]
+      replan_stop_s: [0.085, 0.3]
   seed: 2000
   iterations: 20
-  throws_per_candidate: 4
+  throws_per_candidate: 8
   eval_every: 5
-  eval_trials: 50
+  eval_trials: 100
   n_workers: 2
