@@ -46,6 +46,7 @@ from harness.run import check_config, run_job  # noqa: E402
 
 PARITY_KEY = "parity.dead_time_s"
 RESULT = ROOT / "benchmarks" / "results" / "hw_parity.json"
+RUN_LOG = "_hw_parity_runs.jsonl"
 
 
 def common_overrides(args) -> list[str]:
@@ -73,10 +74,14 @@ def run_one(out: Path, backend: str, controller: str, dead_time_s: float, args, 
     identity = {"overrides": {PARITY_KEY: f"{dead_time_s:g}"}, "task_overrides": overrides,
                 "choices": {"controller": controller, "backend": backend, "thrower": args.thrower},
                 "config": OmegaConf.to_container(cfg, resolve=True)}
-    t0 = time.monotonic()
+    t0, load0 = time.monotonic(), os.getloadavg()[0]
     print(f"[hw_parity] {backend} {controller} dead time {dead_time_s * 1000:g} ms -> {run_dir}", flush=True)
     run_job(run, run_dir, identity=identity)
-    print(f"[hw_parity]   done in {time.monotonic() - t0:.0f} s", flush=True)
+    wall = time.monotonic() - t0
+    print(f"[hw_parity]   done in {wall:.0f} s", flush=True)
+    with open(out / RUN_LOG, "a") as f:  # the machine's load while each job ran (1-min averages)
+        f.write(json.dumps({"job": str(run_dir.relative_to(out)), "wall_s": wall, "load_start": load0,
+                            "load_end": os.getloadavg()[0], "ended_unix": time.time()}) + "\n")
 
 
 def analyse(out: Path, args) -> dict:
@@ -86,20 +91,25 @@ def analyse(out: Path, args) -> dict:
     data = load_dirs([out / "sim", out / "hardware"])
     table = parity_table(data.trials)
     trials = data.trials
-    misses = {}
+    misses = {}  # per (backend, controller, condition): the loop's deadline misses and faults
     for (backend, ctrl, cond), g in trials.groupby(["backend", "controller", "condition"]):
         misses[f"{backend}/{ctrl}/{cond}"] = {
             "trials": len(g), "deadline_misses": int(g["deadline_misses"].sum()),
             "ticks": int(g["n_ticks"].sum()),
             "trials_with_a_miss": int((g["deadline_misses"] > 0).sum()),
             "faults": int((g["outcome"] == "fault").sum()),
+            "solver_fails": int((g["outcome"] == "solver_fail").sum()),
+            # ms: the median over trials of each trial's median solve / action time
+            "solve_ms_median": float(g["solve_ms_median"].median()),
+            "act_ms_median": float(g["act_ms_median"].median()),
         }
     result = {
         "command": "python benchmarks/hw_parity.py " + " ".join(sys.argv[1:]),
         "out": str(out), "trials_per_cell": args.trials, "thrower": args.thrower, "seed": args.seed,
         "load_average": os.getloadavg(),
         "parity": json.loads(table.to_json(orient="records")),
-        "deadline_misses": misses,
+        "per_cell": misses,
+        "jobs": [json.loads(line) for line in (out / RUN_LOG).read_text().splitlines()] if (out / RUN_LOG).is_file() else [],
         "problems": data.problems,
     }
     RESULT.parent.mkdir(parents=True, exist_ok=True)
