@@ -22,7 +22,7 @@ signal_horizon_s: 1.0
 # cradle_lead_s before the predicted closest approach (never: the policy cradles; it bounced
 # 49/50 mechanical throws out on the credible world, docs/tuning.md)
 cradle_on: contact
-cradle_lead_s: 0.0
+cradle_lead_s: 0.04        # s: the servo's 40 ms dead time (conf/backend/sim.yaml), pre-compensated
 # the cradle's parameters are the intercept phase's (one source: conf/controller/sqp.yaml)
 cradle_t_s: ${.intercept.cradle_t_s}
 cradle_k_v: ${.intercept.cradle_k_v}

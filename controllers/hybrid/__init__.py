@@ -39,7 +39,7 @@ class HybridConfig:
     signal_horizon_s: float = 1.0  # s, how far ahead the closest approach is searched
     # the catch: the cradle primitive (harness.cradle) takes over from the policy ("never": the policy cradles)
     cradle_on: str = "contact"  # "contact" | "never"
-    cradle_lead_s: float = 0.0  # s, ... at the pocket sensor's first reading or this long before the predicted closest approach
+    cradle_lead_s: float = 0.04  # s (the servo dead time), ... at the pocket sensor's first reading or this long before the predicted closest approach
     # its parameters: the YAML takes the intercept phase's (conf/controller/sqp.yaml's cradle_*, v_c, acc_scale)
     cradle_t_s: float = 0.3  # s, slow-down time
     cradle_k_v: float = 20.0  # 1/s
