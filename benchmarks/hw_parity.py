@@ -49,8 +49,8 @@ RESULT = ROOT / "benchmarks" / "results" / "hw_parity.json"
 RUN_LOG = "_hw_parity_runs.jsonl"
 
 
-def common_overrides(args) -> list[str]:
-    return [f"controller={args.controller_now}", f"thrower={args.thrower}", f"seed={args.seed}",
+def common_overrides(controller: str, args) -> list[str]:
+    return [f"controller={controller}", f"thrower={args.thrower}", f"seed={args.seed}",
             f"trials={args.trials}", "save_trajectories=true", "progress=false",
             "loop.catch_source=proximity"]
 
@@ -66,8 +66,7 @@ def job_overrides(backend: str, dead_time_s: float, sim_actuator: dict) -> list[
 
 
 def run_one(out: Path, backend: str, controller: str, dead_time_s: float, args, sim_actuator: dict) -> None:
-    args.controller_now = controller
-    overrides = common_overrides(args) + job_overrides(backend, dead_time_s, sim_actuator)
+    overrides = common_overrides(controller, args) + job_overrides(backend, dead_time_s, sim_actuator)
     cfg = compose(config_name="config", overrides=overrides)
     run = check_config(cfg)
     run_dir = out / backend / controller / f"dead{round(dead_time_s * 1000):d}ms"
