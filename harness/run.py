@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import math
 import os
 import signal
 import sys
@@ -30,8 +31,8 @@ from harness.config import ConfigError, RootSchema, RunConfig, unknown_keys, val
 from harness.loop import RunIdentity, run_trial
 from harness.quiet import silence_third_party_output
 from harness.records import (  # noqa: F401
-    JOB_FILE, JOB_STATUS, SUMMARY_CSV, SUMMARY_MD, RunRecords, RunRefused, atomic_write_text, find_runs,
-    load_trials, read_identity,
+    JOB_STATUS, SUMMARY_CSV, SUMMARY_MD, RunRecords, RunRefused, atomic_write_text, find_runs, load_trials,
+    read_identity,
 )
 from harness.robot import load_robot
 from harness.sequential import SequentialStop, StopDecision, outcomes_by_trial
@@ -200,14 +201,18 @@ def write_summary(run_dir: Path, trials: pd.DataFrame, note: str = "") -> str:
 
 def stop_info(decision: StopDecision) -> dict:
     """What ``_status.json`` says about a run that stopped early: the reason, the message and
-    the catch rate's anytime-valid interval (and the paired counts, with ``stop.paired``)."""
+    the catch rate's anytime-valid interval (and the paired counts, with ``stop.paired``);
+    an undefined number (no rate difference bound without ``stop.margin``) is null."""
+    def number(x: float) -> float | None:
+        return float(x) if math.isfinite(x) else None
+
     rate = decision.rate
     info = {"reason": decision.reason, "message": decision.message, "trials": rate.n, "caught": rate.successes,
-            "rate": rate.estimate, "ci_low": rate.lower, "ci_high": rate.upper, "alpha": rate.alpha}
+            "rate": number(rate.estimate), "ci_low": rate.lower, "ci_high": rate.upper, "alpha": rate.alpha}
     if decision.paired is not None:
         p = decision.paired
         info["paired"] = {"a_only": p.a_only, "b_only": p.b_only, "pairs": p.n_pairs, "decision": p.decision,
-                          "delta_low": p.delta_lower, "delta_high": p.delta_upper}
+                          "delta_low": number(p.delta_lower), "delta_high": number(p.delta_upper)}
     return info
 
 

@@ -121,6 +121,8 @@ def test_paired_stop_against_a_finished_run(stopped_run, tmp_path):
     assert paired["a_only"] == 0 and paired["b_only"] == paired["pairs"] == len(read_trials(run_dir))
     assert paired["pairs"] < len(read_trials(stopped_run))  # decided before the reference's end
     assert str(reference) in stop["message"]
+    assert paired["delta_low"] is None  # no rate-difference bound without stop.margin: null, not NaN
+    json.loads((run_dir / "_status.json").read_text(), parse_constant=lambda c: pytest.fail(f"{c} in _status.json"))
 
     # a directory holding several matching runs is ambiguous: named, before any trial
     write_reference(tmp_path / "refs" / "dummy", read_trials(stopped_run), "dummy", caught=False)
