@@ -78,6 +78,7 @@ def run_tree(tree: Path, work: Path, label: str, args: argparse.Namespace) -> tu
         sys.executable, "-m", "harness", "-m",
         f"controller={args.controllers}", f"thrower={args.throwers}", f"backend={args.backend}",
         f"trials={args.trials}", f"seed={args.seed}", "loop.latency_mode=modelled", "progress=false",
+        *args.override,
         f"hydra.sweep.dir={out}",
     ]
     t0 = time.perf_counter()
@@ -180,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--against", type=Path, default=ROOT, help="the tree compared with the baseline (default: this one)")
     ap.add_argument("--keep", action="store_true", help="keep the temporary runs and logs")
+    ap.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                    help="extra override for both trees (repeatable), e.g. controller.latency_mode=modelled "
+                         "with --controllers sqp: SQP's default planner latency is the measured wall time")
     args = ap.parse_args(argv)
     if args.trials < 1:
         ap.error(f"--trials must be >= 1, got {args.trials}")
@@ -204,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         "current_commit": _head(args.against.resolve()),
         "subset": {"controllers": args.controllers.split(","), "throwers": args.throwers.split(","),
                    "backend": args.backend, "trials": args.trials, "seed": args.seed,
-                   "loop.latency_mode": "modelled"},
+                   "loop.latency_mode": "modelled", "overrides": args.override},
         "ignored_fields": list(IGNORED),
         "runs": {"baseline": base_run, "current": cur_run},
         "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count()},

@@ -321,7 +321,9 @@ def _run(ctrl, p0, v0, robot, t_end=1.4, seed=0, noise=True, hook=None):
 
 @pytest.fixture(scope="module")
 def controller(robot):
-    c = SQPController(SQPConfig(), robot=robot, predictor=Predictor("ballistic"))
+    # planner latency pinned to "modelled": these tests count solves and compare runs, and the
+    # default ("measured", wall time) makes a loaded machine's slow solves late
+    c = SQPController(SQPConfig(latency_mode="modelled"), robot=robot, predictor=Predictor("ballistic"))
     yield c
     c.close()
 
@@ -364,12 +366,10 @@ def test_controller_protocol_and_continuity(robot, controller):
     assert np.all(np.abs(QD) <= robot.qd_max + 1e-9)
 
 
-def test_modelled_latency_is_bit_reproducible(robot):
-    # pinned: the default latency mode is "measured" (wall time), which a loaded machine changes
-    controller = SQPController(SQPConfig(latency_mode="modelled"), robot=robot, predictor=Predictor("ballistic"))
+def test_modelled_latency_is_bit_reproducible(robot, controller):
+    assert controller.config.latency_mode == "modelled"
     a = _run(controller, *throw(-0.1, -0.3), robot, t_end=1.0, seed=3)
     b = _run(controller, *throw(-0.1, -0.3), robot, t_end=1.0, seed=3)
-    controller.close()
     for (ta, qa, qda), (tb, qb, qdb) in zip(a, b):
         assert ta == tb and np.array_equal(qa, qb) and np.array_equal(qda, qdb)
 
