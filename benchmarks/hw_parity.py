@@ -21,7 +21,9 @@ against sim's *entered the pocket*, with the mesh's bounce-outs and drops report
 Each job is ``<out>/<backend>/<controller>/dead<ms>/`` with the job override
 ``parity.dead_time_s`` (the one label both backends share, so ``python -m reports`` puts the
 two backends of one controller and dead time in one condition). Jobs resume. Figures:
-:func:`reports.tables.parity_table` (the report's own table) -> benchmarks/results/hw_parity.json.
+:func:`reports.tables.parity_table` (the report's own table) -> benchmarks/results/hw_parity.json,
+one entry per ``--out`` directory under ``runs`` (a second sample of the real-time half: a new
+``--out`` whose ``sim`` is a link to the first one's).
 """
 
 from __future__ import annotations
@@ -111,8 +113,11 @@ def analyse(out: Path, args) -> dict:
         "jobs": [json.loads(line) for line in (out / RUN_LOG).read_text().splitlines()] if (out / RUN_LOG).is_file() else [],
         "problems": data.problems,
     }
+    # one entry per --out directory (a re-run of the real-time half is its own sample)
+    runs = json.loads(RESULT.read_text()).get("runs", {}) if RESULT.is_file() else {}
+    runs[str(out)] = result
     RESULT.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(RESULT, json.dumps(result, indent=2, default=float) + "\n")
+    atomic_write_text(RESULT, json.dumps({"runs": runs}, indent=2, default=float) + "\n")
     print(table.to_string(index=False))
     return result
 
