@@ -161,6 +161,8 @@ class PyBulletBackend:
         self._head_speed_bound = head_speed_bound(self.robot)
         lo, hi = self.robot.proximity_volume
         self._proximity_radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
+        lo, hi = self.robot.pocket_volume
+        self._pocket_radius_sq = (float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))) + 1e-6) ** 2
         self._head_seen: tuple[float, float, float, float] | None = None  # (t, head position)
         self._throw: ThrowSpec | None = None
         self._ball_id = -1
@@ -526,7 +528,11 @@ class PyBulletBackend:
         head_pos, head_rot = self.robot.fk(q)
         self._head_seen = (self.t, *head_pos.tolist())
         ball_pos = np.asarray(pos)
-        in_pocket = bool(self.robot.in_pocket(ball_pos, head_pos, head_rot))
+        hx, hy, hz = self._head_seen[1:]
+        dx, dy, dz = pos[0] - hx, pos[1] - hy, pos[2] - hz
+        # the box test only where the ball centre can be in the box (|rel| <= its corner radius)
+        in_pocket = (dx * dx + dy * dy + dz * dz <= self._pocket_radius_sq
+                     and bool(self.robot.in_pocket(ball_pos, head_pos, head_rot)))
         touched = self.pocket.take_contacts()
         return GroundTruth(
             t=self.t, ball_pos=ball_pos, ball_vel=np.asarray(v), head_pos=head_pos,

@@ -70,9 +70,11 @@ from pathlib import Path
 
 import pybullet as p
 import yaml
+from numba import njit
 
 from harness.ball import GRAVITY
 from harness.validation import require_choice, require_ranges
+from sim.compiled import pymax, pymin
 
 NET_MODELS = ("rigid", "mesh")
 FRAME_BOXES = ("scoop", "throat", "sidewall_left", "sidewall_right")  # collision names in the URDF
@@ -189,8 +191,8 @@ class SurfacePoint:
 
 def rest_surface(x: float, z: float, geom: PocketGeometry, cfg: NetConfig) -> SurfacePoint | None:
     """Rest depth, normal and local stiffness under (x, z); None outside the opening."""
-    r = _surface(x, z, _law(geom, cfg))
-    return None if r is None else SurfacePoint(r[0], (r[1], r[2], r[3]), r[4])
+    inside, y, nx, ny, nz, k = _surface(x, z, _law(geom, cfg))
+    return SurfacePoint(y, (nx, ny, nz), k) if inside else None
 
 
 def normal_force(delta: float, delta_rate: float, stiffness: float, cfg: NetConfig) -> float:
@@ -247,40 +249,37 @@ def integrate_contact(
     accelerations (gravity + aerodynamic force / m, head frame); side +1: the ball is in front
     of the mesh (in the pocket), -1 behind it.
     """
-    law = _law(geom, cfg)
-    inertia = SOLID_SPHERE_INERTIA * mass * radius * radius
+    r = _integrate(*position, *velocity, *spin, *head_spin, *accel, side, dt, n_sub, _law(geom, cfg),
+                   SOLID_SPHERE_INERTIA * mass * radius * radius, mass, radius)
+    return ContactStep(r[0:3], r[3:6], r[6:9], r[9:12], r[12:15], r[15], r[16])
+
+
+@njit(cache=True)
+def _integrate(x, y, z, ux, uy, uz, wx, wy, wz, hx, hy, hz, ax, ay, az, side, dt, n_sub, law, inertia, mass,
+               radius):
+    """The sub-step loop of :func:`integrate_contact`, compiled; plain-float operations in the
+    order of the model's Python form (tests/test_net.py checks it against its interpreted self)."""
     h = dt / n_sub
-    x, y, z = position
-    ux, uy, uz = velocity
-    wx, wy, wz = spin
-    hx, hy, hz = head_spin
-    ax, ay, az = accel
     jx = jy = jz = lx = ly = lz = 0.0
     touched = False
     dmax = 0.0
     im, ii, hh = 1.0 / mass, 1.0 / inertia, 0.5 * h
     for _ in range(n_sub):
-        f = _wrench(x, y, z, ux, uy, uz, wx - hx, wy - hy, wz - hz, side, radius, law)
-        if f is None:
-            fx = fy = fz = tx = ty = tz = 0.0
-        else:
-            fx, fy, fz, tx, ty, tz, d = f
+        hit, fx, fy, fz, tx, ty, tz, d = _wrench(x, y, z, ux, uy, uz, wx - hx, wy - hy, wz - hz, side, radius, law)
         xm, ym, zm = x + hh * ux, y + hh * uy, z + hh * uz
         uxm, uym, uzm = ux + hh * (ax + fx * im), uy + hh * (ay + fy * im), uz + hh * (az + fz * im)
         wxm, wym, wzm = wx + hh * tx * ii, wy + hh * ty * ii, wz + hh * tz * ii
-        f = _wrench(xm, ym, zm, uxm, uym, uzm, wxm - hx, wym - hy, wzm - hz, side, radius, law)
-        if f is None:
-            fx = fy = fz = tx = ty = tz = 0.0
-        else:
-            fx, fy, fz, tx, ty, tz, d = f
+        hit, fx, fy, fz, tx, ty, tz, d = _wrench(xm, ym, zm, uxm, uym, uzm, wxm - hx, wym - hy, wzm - hz, side,
+                                                 radius, law)
+        if hit:
             touched = True
-            dmax = max(dmax, d)
+            dmax = pymax(dmax, d)
         x, y, z = x + h * uxm, y + h * uym, z + h * uzm
         ux, uy, uz = ux + h * (ax + fx * im), uy + h * (ay + fy * im), uz + h * (az + fz * im)
         wx, wy, wz = wx + h * tx * ii, wy + h * ty * ii, wz + h * tz * ii
         jx, jy, jz = jx + h * fx, jy + h * fy, jz + h * fz
         lx, ly, lz = lx + h * tx, ly + h * ty, lz + h * tz
-    return ContactStep((x, y, z), (ux, uy, uz), (wx, wy, wz), (jx, jy, jz), (lx, ly, lz), touched, dmax)
+    return (x, y, z, ux, uy, uz, wx, wy, wz, jx, jy, jz, lx, ly, lz, touched, dmax)
 
 
 def contact_substeps(cfg: NetConfig, mass: float, radius: float, dt: float) -> int:
@@ -310,87 +309,66 @@ def front_side(position: tuple[float, float, float], geom: PocketGeometry) -> in
     return 1 if y < y_rest else -1
 
 
-@dataclass(frozen=True)
-class _Law:
-    """Plain-float constants of the mesh law (derived once per config)."""
-
-    xc: float
-    zc: float
-    ax: float  # half-extents of the opening
-    az: float
-    x_min: float
-    x_max: float
-    z_min: float
-    z_max: float
-    tie: float
-    sag: float  # depth - tie
-    k0: float
-    k_max: float
-    stiffening: float
-    c: float
-    lam: float
-    mu: float
-    c_slip: float
-    mu_roll: float
-    c_roll: float
+# Plain-float constants of the mesh law (derived once per config), a tuple for the kernels
+(_XC, _ZC, _AX, _AZ, _XMIN, _XMAX, _ZMIN, _ZMAX, _TIE, _SAG, _K0, _KMAX, _STIFF, _C, _LAM, _MU, _CSLIP, _MUROLL,
+ _CROLL) = range(19)  # xc, zc: opening centre; ax, az: its half-extents; sag = depth - tie
+_LAW_CACHE: dict[tuple, tuple[float, ...]] = {}
 
 
-_LAW_CACHE: dict[tuple, _Law] = {}
-
-
-def _law(geom: PocketGeometry, cfg: NetConfig) -> _Law:
+def _law(geom: PocketGeometry, cfg: NetConfig) -> tuple[float, ...]:
     key = (geom, cfg)
     law = _LAW_CACHE.get(key)
     if law is None:
-        law = _Law(
-            xc=0.5 * (geom.x_min + geom.x_max), zc=0.5 * (geom.z_min + geom.z_max),
-            ax=0.5 * (geom.x_max - geom.x_min), az=0.5 * (geom.z_max - geom.z_min),
-            x_min=geom.x_min, x_max=geom.x_max, z_min=geom.z_min, z_max=geom.z_max,
-            tie=geom.tie_depth_m, sag=geom.depth_m - geom.tie_depth_m,
-            k0=cfg.stiffness_n_per_m, k_max=cfg.edge_stiffness_max_ratio * cfg.stiffness_n_per_m,
-            stiffening=cfg.stiffening_per_m2, c=cfg.damping_n_s_per_m, lam=cfg.hunt_crossley_n_s_per_m2,
-            mu=cfg.friction, c_slip=cfg.slip_damping_n_s_per_m,
-            mu_roll=cfg.rolling_resistance, c_roll=cfg.spin_damping_n_m_s,
-        )
+        law = tuple(float(v) for v in (
+            0.5 * (geom.x_min + geom.x_max), 0.5 * (geom.z_min + geom.z_max),
+            0.5 * (geom.x_max - geom.x_min), 0.5 * (geom.z_max - geom.z_min),
+            geom.x_min, geom.x_max, geom.z_min, geom.z_max,
+            geom.tie_depth_m, geom.depth_m - geom.tie_depth_m,
+            cfg.stiffness_n_per_m, cfg.edge_stiffness_max_ratio * cfg.stiffness_n_per_m,
+            cfg.stiffening_per_m2, cfg.damping_n_s_per_m, cfg.hunt_crossley_n_s_per_m2,
+            cfg.friction, cfg.slip_damping_n_s_per_m, cfg.rolling_resistance, cfg.spin_damping_n_m_s,
+        ))
         if len(_LAW_CACHE) > 64:
             _LAW_CACHE.clear()
         _LAW_CACHE[key] = law
     return law
 
 
-def _surface(x: float, z: float, L: _Law):
-    """(y_rest, nx, ny, nz, k) under (x, z), or None outside the opening."""
-    if not (L.x_min < x < L.x_max and L.z_min < z < L.z_max):
-        return None
-    xi = (x - L.xc) / L.ax
-    ze = (z - L.zc) / L.az
+@njit(cache=True)
+def _surface(x, z, L):
+    """(inside, y_rest, nx, ny, nz, k) under (x, z); inside False outside the opening."""
+    if not (L[_XMIN] < x < L[_XMAX] and L[_ZMIN] < z < L[_ZMAX]):
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+    xi = (x - L[_XC]) / L[_AX]
+    ze = (z - L[_ZC]) / L[_AZ]
     sx = 1.0 - xi * xi
     sz = 1.0 - ze * ze
-    y_rest = L.tie + L.sag * sx * sz
-    gx = -2.0 * L.sag * xi * sz / L.ax  # d y_rest / dx
-    gz = -2.0 * L.sag * ze * sx / L.az
+    y_rest = L[_TIE] + L[_SAG] * sx * sz
+    gx = -2.0 * L[_SAG] * xi * sz / L[_AX]  # d y_rest / dx
+    gz = -2.0 * L[_SAG] * ze * sx / L[_AZ]
     inv = 1.0 / math.sqrt(1.0 + gx * gx + gz * gz)
-    k = min(0.5 * L.k0 * (1.0 / sx + 1.0 / sz), L.k_max)
-    return y_rest, -gx * inv, inv, -gz * inv, k
+    k = pymin(0.5 * L[_K0] * (1.0 / sx + 1.0 / sz), L[_KMAX])
+    return True, y_rest, -gx * inv, inv, -gz * inv, k
 
 
+@njit(cache=True)
 def _normal(delta, rate, k, stiffening, c, lam):
-    return max(0.0, k * delta * (1.0 + stiffening * delta * delta) + (c + lam * delta) * rate)
+    return pymax(0.0, k * delta * (1.0 + stiffening * delta * delta) + (c + lam * delta) * rate)
 
 
-def _wrench(x, y, z, ux, uy, uz, wx, wy, wz, side, radius, L: _Law):
-    """Mesh force and torque on the ball (head frame) and the penetration, or None (no contact).
+@njit(cache=True)
+def _wrench(x, y, z, ux, uy, uz, wx, wy, wz, side, radius, L):
+    """(hit, mesh force and torque on the ball (head frame), penetration); hit False: no contact.
     (ux, uy, uz): ball velocity relative to the head; (wx, wy, wz): spin relative to the head."""
-    s = _surface(x, z, L)
-    if s is None:
-        return None
-    y_rest, nx, ny, nz, k = s
+    inside, y_rest, nx, ny, nz, k = _surface(x, z, L)
+    if not inside:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     dist = (y_rest - y) * ny  # centre's distance in front of the surface (ny = cos of the slope)
     delta = radius - side * dist
     if delta <= 0.0:
-        return None
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     rate = side * (ux * nx + uy * ny + uz * nz)
-    fn = _normal(delta, rate, k, L.stiffening, L.c, L.lam)
+    fn = _normal(delta, rate, k, L[_STIFF], L[_C], L[_LAM])
     # contact point offset from the centre, toward the mesh: rho = side * radius * n
     rx, ry, rz = side * radius * nx, side * radius * ny, side * radius * nz
     # slip velocity of the ball's surface at the contact point, tangential part
@@ -400,16 +378,17 @@ def _wrench(x, y, z, ux, uy, uz, wx, wy, wz, side, radius, L: _Law):
     vn = vx * nx + vy * ny + vz * nz
     vx, vy, vz = vx - vn * nx, vy - vn * ny, vz - vn * nz
     slip = math.sqrt(vx * vx + vy * vy + vz * vz)
-    gain = L.c_slip
-    if slip * gain > L.mu * fn:
-        gain = L.mu * fn / slip
+    gain = L[_CSLIP]
+    if slip * gain > L[_MU] * fn:
+        gain = L[_MU] * fn / slip
     ftx, fty, ftz = -gain * vx, -gain * vy, -gain * vz
     spin = math.sqrt(wx * wx + wy * wy + wz * wz)
-    roll = L.c_roll
-    if spin * roll > L.mu_roll * radius * fn:
-        roll = L.mu_roll * radius * fn / spin
+    roll = L[_CROLL]
+    if spin * roll > L[_MUROLL] * radius * fn:
+        roll = L[_MUROLL] * radius * fn / spin
     fnx = -side * fn
     return (
+        True,
         fnx * nx + ftx, fnx * ny + fty, fnx * nz + ftz,
         ry * ftz - rz * fty - roll * wx, rz * ftx - rx * ftz - roll * wy, rx * fty - ry * ftx - roll * wz,
         delta,
@@ -545,7 +524,7 @@ class PocketPhysics:
                               physicsClientId=c)
         # reaction on the head at the contact point (ball surface toward the mesh)
         s = _surface(r0[0], r0[2], _law(self.geom, self.cfg))
-        n = _to_world(m, (s[1], s[2], s[3])) if s is not None else _to_world(m, (0.0, 1.0, 0.0))
+        n = _to_world(m, (s[2], s[3], s[4]) if s[0] else (0.0, 1.0, 0.0))
         k = self._side * self.radius
         point = (ball_pos[0] + k * n[0], ball_pos[1] + k * n[1], ball_pos[2] + k * n[2])
         p.applyExternalForce(self.robot, self.head_link, (-force[0], -force[1], -force[2]), point,

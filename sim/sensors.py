@@ -144,7 +144,7 @@ class JointSensor:
         """Take the due sample of the true state ``q, qd`` (7,) at :attr:`next_due`."""
         if self._noise_i == len(self._noise):
             # the sample's 2 n normals, drawn ahead in blocks: the same variates, in the same
-            # order, as one standard_normal(2 n) per sample (tests/test_sensors.py)
+            # order, as one standard_normal(2 n) per sample (tests/test_sim_speed_paths.py)
             block = self._rng.standard_normal((_BLOCK, 2 * self.n))
             block[:, : self.n] *= self.cfg.position_sigma
             block[:, self.n:] *= self.cfg.velocity_sigma

@@ -54,6 +54,8 @@ import numpy as np
 from numba import njit
 
 from harness.validation import require_choice, require_ranges
+from sim.compiled import pymax as _pymax
+from sim.compiled import pymin as _pymin
 
 ACTUATOR_MODELS = ("pd", "servo")
 _EPS_T = 1e-9  # s, tolerance when comparing event times with the tick grid
@@ -161,16 +163,6 @@ def loop_step(e0: float, ed0: float, rd: float, w: float, k_ff: float, h: float,
 _T0, _H, _W, _DECAY, _KFF, _NCMD, _NEXT, _REF, _NTICK, _LIMITED, _CAPT, _CAPC, _N = range(13)
 _HEADER = 16
 _JCOLS = 9
-
-
-@njit(cache=True, inline="always")
-def _pymin(a, b):
-    return b if b < a else a  # Python's min(a, b): the first of equal values
-
-
-@njit(cache=True, inline="always")
-def _pymax(a, b):
-    return b if b > a else a
 
 
 @njit(cache=True)

@@ -1,5 +1,5 @@
 """The simulator's fast paths give the same numbers as the plain model they replace: the compiled
-servo kernels against their interpreted selves, the sensors' block-drawn variates against one
+servo and mesh-contact kernels against their interpreted selves, the sensors' block-drawn variates against one
 draw per sample, the head-distance gate against forward kinematics; and ``backend=sim`` takes
 every default from the dataclasses (issue 10)."""
 
@@ -44,9 +44,10 @@ print(json.dumps(out))
 """
 
 
-def _servo_run(disable_jit: bool) -> list:
+def _run(script: str, disable_jit: bool):
+    """``script``'s JSON output, with the numba kernels compiled or run by the interpreter."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), NUMBA_DISABLE_JIT="1" if disable_jit else "0")
-    res = subprocess.run([sys.executable, "-c", SERVO_RUN], env=env, cwd=ROOT, capture_output=True, text=True,
+    res = subprocess.run([sys.executable, "-c", script], env=env, cwd=ROOT, capture_output=True, text=True,
                          check=True)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
@@ -54,8 +55,39 @@ def _servo_run(disable_jit: bool) -> list:
 def test_compiled_servo_is_bit_identical_to_its_interpreted_kernels():
     """Numba must not reorder or fuse the float operations (no fastmath, no FMA contraction):
     the same source run by the interpreter gives the same bits, limits and late commands included."""
-    compiled, interpreted = _servo_run(False), _servo_run(True)
+    compiled, interpreted = _run(SERVO_RUN, False), _run(SERVO_RUN, True)
     assert compiled[-1][1] > 0, "the run should hit a limit"
+    assert compiled == interpreted
+
+
+# The mesh contact over random states near and in the pocket; prints every ContactStep's floats.
+MESH_RUN = r"""
+import json
+import numpy as np
+from harness.robot import load_robot
+from sim.net import NetConfig, contact_substeps, integrate_contact, load_pocket_geometry
+robot = load_robot()
+geom = load_pocket_geometry(robot.urdf_path, robot.yaml_path)
+cfg = NetConfig()
+rng = np.random.default_rng(3)
+out, hits = [], 0
+for _ in range(400):
+    pos = (rng.uniform(geom.x_min - 0.01, geom.x_max + 0.01), rng.uniform(0.0, 0.1), rng.uniform(geom.z_min - 0.01, geom.z_max + 0.01))
+    vel, spin, head_spin = rng.normal(0, 3, 3), rng.normal(0, 30, 3), rng.normal(0, 3, 3)
+    accel = (0.0, -9.81, 0.0)
+    side = int(rng.choice([1, -1]))
+    step = integrate_contact(pos, tuple(vel.tolist()), tuple(spin.tolist()), tuple(head_spin.tolist()), accel, side,
+                             1 / 600, contact_substeps(cfg, 0.15, 0.032, 1 / 600), geom, cfg, 0.15, 0.032)
+    hits += step.touched
+    out.append([float(x).hex() for x in (*step.position, *step.velocity, *step.spin, *step.impulse,
+                                         *step.angular_impulse, step.max_deflection_m)] + [bool(step.touched)])
+print(json.dumps({"hits": hits, "steps": out}))
+"""
+
+
+def test_compiled_mesh_contact_is_bit_identical_to_its_interpreted_kernels():
+    compiled, interpreted = _run(MESH_RUN, False), _run(MESH_RUN, True)
+    assert compiled["hits"] > 50
     assert compiled == interpreted
 
 
