@@ -16,7 +16,10 @@ C="progress=false loop.latency_mode=modelled hydra.sweep.dir=$OUT hydra/launcher
 run() { nice -n 10 python -m harness -m $C "$@"; }
 OTHER=slow,hand_lob,yaw_m9.5,yaw_8
 run controller=sqp,sqp_tuned thrower=mechanical controller.latency_mode=paper trials=$N
-run controller=hybrid,hybrid_tuned thrower=mechanical controller.intercept.latency_mode=paper trials=$N
+# (one hybrid option per command: an override under controller.intercept must compose with the
+# sweep's first config, which a controller=a,b sweep builds from the default controller, sqp)
+run controller=hybrid thrower=mechanical controller.intercept.latency_mode=paper trials=$N
+run controller=hybrid_tuned thrower=mechanical controller.intercept.latency_mode=paper trials=$N
 run controller=bgs thrower=mechanical trials=$N
 run controller=sqp thrower=$OTHER controller.latency_mode=paper trials=$M
 run controller=sqp_tuned thrower=slow controller.latency_mode=paper trials=$M
