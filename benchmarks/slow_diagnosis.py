@@ -68,6 +68,13 @@ OVERRIDES: list[tuple[str, list[str]]] = [
     ("pocket edge stiffness cap 5x", ["backend.net.edge_stiffness_max_ratio=5"]),
     ("pocket damping lam 6000", ["backend.net.hunt_crossley_n_s_per_m2=6000"]),
     ("rigid dead bucket (legacy)", ["backend.net.model=rigid"]),
+    # conf/tune/tuned/sqp_cma.yaml (commit c746400, tuned on mechanical throws), as plain overrides
+    ("sqp_tuned values (CMA-ES on mechanical)", [
+        "controller.w_p=67.62748311563911", "controller.w_v=0.6350911109722038", "controller.lam=3.558475066284176",
+        "controller.v_c=1.7358993699615528", "controller.command_lead_s=0.008307230869180398",
+        "controller.replan_stop_s=0.11005041340424182", "controller.cradle_t_s=0.11934240218886169",
+        "controller.cradle_k_v=28.187291880400252"]),
+    ("command_lead 40 ms + cradle rotation gain k_w = 2", ["controller.command_lead_s=0.04", "controller.cradle_k_w=2"]),
 ]
 SCOOP_END_M = 0.075  # m, head x beyond which the ball lies in the scoop end of the pocket (opening ends at 0.125)
 CLIENT_SCALARS = ("t", "ball_pos", "ball_vel", "q", "qd", "in_contact", "side", "frame_contact", "near")
@@ -437,6 +444,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=50)
     ap.add_argument("--sections", default="probe,traces,overrides", help="comma list: probe, traces, overrides")
     ap.add_argument("--only", default="", help="run only the override whose label or override text contains this")
+    ap.add_argument("--probe-override", action="append", default=[],
+                    help="also probe with these space-separated overrides (repeatable), e.g. controller.command_lead_s=0.04")
     ap.add_argument("--throwers", default=",".join(THROWERS))
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/slow_diagnosis.json"))
     ap.add_argument("--figures", default="/work/runs/g")
@@ -456,13 +465,18 @@ def main(argv: list[str] | None = None) -> int:
         feats_by = {}
         result["probe"] = {}
         for thrower in throwers:
-            t0 = time.perf_counter()
-            records, feats = run_condition(thrower, [], args.trials)
-            feats_by[thrower] = feats
-            result["probe"][thrower] = {"rate": rate_row(records), "by_outcome": summarise_features(feats),
+            for extra in ([], *(o.split() for o in args.probe_override)):
+                t0 = time.perf_counter()
+                records, feats = run_condition(thrower, extra, args.trials)
+                key = " ".join([thrower, *extra])
+                if not extra:
+                    feats_by[thrower] = feats
+                rates = rate_row(records)
+                result["probe"][key] = {"rate": rates, "by_outcome": summarise_features(feats),
                                         "auc_bounce_vs_caught": separation(feats),
                                         "trials": [asdict(f) for f in feats]}
-            print(f"probe {thrower}: {rate_row(records)} ({time.perf_counter() - t0:.0f} s)", flush=True)
+                print(f"probe {key}: {rates['caught']}/{rates['n']} {rates['outcomes']} "
+                      f"({time.perf_counter() - t0:.0f} s)", flush=True)
         if not args.no_figures:
             result["figures"] = figures(feats_by, Path(args.figures))
     if "traces" in sections and not args.no_figures:
