@@ -127,6 +127,12 @@ def head_speed_bound(robot) -> float:
     return bound
 
 
+def _corner_radius(box: tuple[np.ndarray, np.ndarray]) -> float:
+    """Largest distance (m) of a head-frame box (min (3,), max (3,)) from the head origin."""
+    lo, hi = box
+    return float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
+
+
 class PyBulletBackend:
     """One PyBullet client (DIRECT by default). Implements ``harness.protocols.Backend``."""
 
@@ -159,10 +165,8 @@ class PyBulletBackend:
             self.ball_params.mass_kg, self.ball_params.radius_m, self.dt, self.substeps,
         )
         self._head_speed_bound = head_speed_bound(self.robot)
-        lo, hi = self.robot.proximity_volume
-        self._proximity_radius = float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi))))
-        lo, hi = self.robot.pocket_volume
-        self._pocket_radius_sq = (float(np.linalg.norm(np.maximum(np.abs(lo), np.abs(hi)))) + 1e-6) ** 2
+        self._proximity_radius = _corner_radius(self.robot.proximity_volume)
+        self._pocket_radius_sq = (_corner_radius(self.robot.pocket_volume) + 1e-6) ** 2
         self._head_seen: tuple[float, float, float, float] | None = None  # (t, head position)
         self._throw: ThrowSpec | None = None
         self._ball_id = -1

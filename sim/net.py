@@ -50,7 +50,8 @@ Integration, converged in the time step
 Cost
     Nothing is computed while the ball is farther than ``GATE_M`` from the head (the head pose
     is refreshed once per control period then); near the head, one ``getLinkState`` and one
-    ``getContactPoints`` per physics step, plus the sub-steps (plain floats) while in contact.
+    ``getContactPoints`` per physics step, plus the sub-steps while in contact (compiled with
+    numba: the model's float operations in its order; ~6 us per physics step).
 
 Contacts (for the failure taxonomy, :mod:`harness.metrics`)
     Per physics step the module records whether the ball touched the inside of the pocket

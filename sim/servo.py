@@ -41,8 +41,9 @@ the first tick at or after ``t_e``. So the joint trajectory for a given command 
 same function of time at every physics rate: the physics step only decides where it is sampled
 (tests/test_servo.py).
 
-Cost: ~30 float operations per joint per tick in plain Python (numpy's per-call overhead on
-7-vectors would dominate), ~1.7 ticks per physics step at 600 Hz.
+Cost: ~30 float operations per joint per tick, ~1.7 ticks per physics step at 600 Hz, in
+kernels compiled with numba over one preallocated buffer (the same operations in the same order
+as in Python: tests/test_sim_speed_paths.py runs them interpreted and compiled, bit for bit).
 """
 
 from __future__ import annotations
