@@ -69,6 +69,7 @@ PART_GLOB = "part-*.parquet"
 JOURNAL_DIR = "_journal"
 JOB_FILE = "_job.json"
 JOB_STATUS = "_status.json"  # {"status": running|complete|stopped_early|failed|interrupted, "finished_trials", ...}
+FINISHED = ("complete", "stopped_early")  # job statuses that are not failures (every other one is)
 SHARD_DIR = "_shards"
 LOCK_DIR = "_locks"
 SUMMARY_CSV = "_summary.csv"

@@ -35,6 +35,7 @@ from urllib.parse import quote, unquote
 import pandas as pd
 
 from harness.records import (
+    FINISHED,
     TrialTable,
     atomic_write_text,
     find_runs,
@@ -48,7 +49,6 @@ RUN_LEAF = "run"  # the last segment of every run directory
 SUMMARY_FILES = ("_summary.csv", "_summary.md", "_paired.csv", "_matrix.csv")  # in a sweep directory
 SWEEP_STATUS = "_sweep_status.json"  # in a sweep directory: its status and every job's
 REFUSED_DIR = "_refused"  # in a sweep directory: one note per job refused in the last multirun
-FINISHED = ("complete", "stopped_early")  # job statuses that are not failures
 _MAX_SEGMENT = 200  # bytes; a longer override segment is replaced by its key and a hash
 
 

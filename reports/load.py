@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from harness.records import JOB_STATUS, TRIALS_FILE
+from harness.records import FINISHED, JOB_STATUS, TRIALS_FILE
 from harness.records import trace_path as _trace_path
 from harness.stats import reachable_mask  # noqa: F401  (re-exported for the report modules)
 from harness.sweep import controller_label, find_jobs, parse_overrides, read_job
@@ -158,7 +158,7 @@ def _load_records(root: Path, label: str, data: ReportData, frames: list[pd.Data
         finished = rec.status.get("finished_trials")
         finished = int(finished) if finished is not None else None
         error = str(rec.status.get("error", "") or "")
-        if status != "complete":
+        if status not in FINISHED:
             n = finished if finished is not None else (len(rec.table.frame) if rec.table is not None else 0)
             data.incomplete.append(Incomplete(name, status, n, error))
         if rec.table is None or not len(rec.table.frame):
