@@ -21,16 +21,16 @@ C="progress=false loop.latency_mode=modelled trials=$N thrower=mechanical backen
 HC=1000,2000,3000,4500,6000
 K=1000,2000,4000
 DEAD=0,0.02,0.04,0.06,0.08,0.10
-SOLVE=0.005,0.02,0.043,0.08,0.12
+SOLVE=0.005,0.02,0.043,0.08,0.10  # 0.10 s is the most SQP accepts with its re-plan cut-off (controller.replan_stop_s 0.10)
 sqp() { python -m harness -m controller=sqp $C "$@"; }
 bgs() { python -m harness -m controller=bgs $C "$@"; }
+sqp controller.latency_mode=paper backend.actuator.dead_time_s=$DEAD
+bgs backend.actuator.dead_time_s=$DEAD
+sqp controller.latency_mode=modelled controller.modelled_solve_s=$SOLVE
 sqp controller.latency_mode=paper backend.net.hunt_crossley_n_s_per_m2=$HC
 bgs backend.net.hunt_crossley_n_s_per_m2=$HC
 sqp controller.latency_mode=paper backend.net.stiffness_n_per_m=$K
 bgs backend.net.stiffness_n_per_m=$K
-sqp controller.latency_mode=paper backend.actuator.dead_time_s=$DEAD
-bgs backend.actuator.dead_time_s=$DEAD
-sqp controller.latency_mode=modelled controller.modelled_solve_s=$SOLVE
 mkdir -p "$DIR"
 python - "$HC" "$K" "$DIR" "$OUT" <<'PY'
 """Static-head restitution of each swept pocket value (net_response's centre drop)."""
