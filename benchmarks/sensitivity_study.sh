@@ -34,7 +34,7 @@ bgs backend.net.stiffness_n_per_m=$K
 mkdir -p "$DIR"
 python - "$HC" "$K" "$DIR" "$OUT" <<'PY'
 """Static-head restitution of each swept pocket value (net_response's centre drop)."""
-import dataclasses, json, sys
+import dataclasses, json, math, sys
 from pathlib import Path
 sys.path.insert(0, "benchmarks")
 from net_response import configured_net, head_pose, impact, load_robot, make_backend  # noqa: E402
@@ -50,10 +50,11 @@ for key, field, values in (("backend.net.hunt_crossley_n_s_per_m2", "hunt_crossl
         b = make_backend(RATE, dataclasses.replace(base, **{field: float(text)}), robot)
         r = impact(b, q, SPEED, duration_s=0.4)
         b.close()
-        notes[key]["values"][text] = f"e {r.e_normal:.3f}"
-        rows.append({"key": key, "value": float(text), "e_normal": r.e_normal,
+        e = r.e_normal if math.isfinite(r.e_normal) else None  # nan: the ball never came back out
+        notes[key]["values"][text] = f"e {e:.3f}" if e is not None else "no rebound"
+        rows.append({"key": key, "value": float(text), "e_normal": e,
                      "max_deflection_m": r.max_deflection_m, "contact_s": r.contact_s})
-        print(f"{key}={text}: e_normal {r.e_normal:.3f}, deflection {1e3 * r.max_deflection_m:.1f} mm")
+        print(f"{key}={text}: e_normal {e}, deflection {1e3 * r.max_deflection_m:.1f} mm")
 Path(sys.argv[3], "_axis_notes.json").write_text(json.dumps(notes, indent=1) + "\n")
 Path(sys.argv[4]).write_text(json.dumps(
     {"benchmark": "sensitivity_study restitution", "command": "bash benchmarks/sensitivity_study.sh",
