@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from harness.validation import require_range
+from harness.validation import require_choice, require_range
 
 
 class _Validated:
@@ -96,8 +96,7 @@ class TrackerConfig(_Validated):
         _check_range("tracker.stale_s", self.stale_s, 0.001, 1.0)
         _check_range("tracker.lost_s", self.lost_s, 0.01, 10.0)
         _check_range("tracker.clock_offset_ns", self.clock_offset_ns, -(2**62), 2**62, integral=True)
-        if self.fuse not in ("filter", "tracker"):
-            raise ValueError(f"backend.tracker.fuse must be one of ['filter', 'tracker'], got {self.fuse!r}")
+        require_choice("backend.tracker.fuse", self.fuse, ("filter", "tracker"))
         _check_range("tracker.decode_limit", self.decode_limit, 1, 10_000, integral=True)
 
 
@@ -166,9 +165,7 @@ class SafetyConfig(_Validated):
 
     def validate(self) -> None:
         _check_range("safety.limit_margin", self.limit_margin, 0.0, 0.2)
-        if self.speed_scale <= 0:
-            raise ValueError(f"backend.safety.speed_scale must be in (0, 1], got {self.speed_scale}")
-        _check_range("safety.speed_scale", self.speed_scale, 0.0, 1.0)
+        require_range("backend.safety.speed_scale", self.speed_scale, 0.0, 1.0, lo_open=True)
         for axis in "xyz":
             lo = getattr(self, f"workspace_{axis}_min_m")
             hi = getattr(self, f"workspace_{axis}_max_m")
@@ -248,8 +245,7 @@ class HardwareConfig(_Validated):
         for key in ("emulated", "confirm"):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"backend.{key} must be a bool, got {getattr(self, key)!r}")
-        if self.on_fault not in ("continue", "stop"):
-            raise ValueError(f"backend.on_fault must be one of ['continue', 'stop'], got {self.on_fault!r}")
+        require_choice("backend.on_fault", self.on_fault, ("continue", "stop"))
         _check_range("home_speed_scale", self.home_speed_scale, 0.01, 1.0)
         _check_range("home_tolerance", self.home_tolerance, 1e-4, 0.2)
         _check_range("home_timeout_s", self.home_timeout_s, 0.5, 600.0)
