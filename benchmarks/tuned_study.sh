@@ -22,6 +22,7 @@ run controller=hybrid thrower=mechanical controller.intercept.latency_mode=paper
 run controller=hybrid_tuned thrower=mechanical controller.intercept.latency_mode=paper trials=$N
 run controller=bgs thrower=mechanical trials=$N
 run controller=sqp thrower=$OTHER controller.latency_mode=paper trials=$M
-run controller=sqp_tuned thrower=slow controller.latency_mode=paper trials=$M
+run controller=sqp_tuned thrower=$OTHER controller.latency_mode=paper trials=$M
+run controller=hybrid thrower=$OTHER controller.intercept.latency_mode=paper trials=$M
 run controller=hybrid_tuned thrower=$OTHER controller.intercept.latency_mode=paper trials=$M
 run controller=bgs thrower=$OTHER trials=$M
