@@ -12,7 +12,9 @@ episode runs first, untimed (the compiled servo kernels load on their first call
 
 ``--baseline REV`` measures commit ``REV`` too (a temporary ``git worktree``; this script run
 with that tree first on ``PYTHONPATH``), alternating current and baseline ``--rounds`` times so
-that both see the same machine load, and reports the ratio of the medians.
+that both see the same machine load, and reports the ratio of the medians. ``--profile N``
+prints the timed episodes' top N functions instead (cProfile, CPU time; run with
+``PYTHONPATH=<an old checkout>`` for older code).
 """
 
 from __future__ import annotations
@@ -49,8 +51,9 @@ def fixed_trajectory(robot, k: int) -> Command:
     return Command(q=q, qd=qd)
 
 
-def measure(episodes: int, physics_rate: float, solver_iterations: int | None) -> dict:
-    """Time ``episodes`` full episodes (after one untimed warm-up) in this process."""
+def measure(episodes: int, physics_rate: float, solver_iterations: int | None, profiler=None) -> dict:
+    """Time ``episodes`` full episodes (after one untimed warm-up) in this process; ``profiler``
+    (a ``cProfile.Profile``) runs over the timed episodes only."""
     import pybullet as p
 
     from harness.ball import LACROSSE
@@ -75,11 +78,15 @@ def measure(episodes: int, physics_rate: float, solver_iterations: int | None) -
             backend.ground_truth()
         t2, c2 = time.perf_counter(), time.process_time()
         if i == 0:
+            if profiler is not None:
+                profiler.enable()
             continue  # warm-up
         resets.append(t1 - t0)
         rtf.append(EPISODE_S / (t2 - t0))
         rtf_cpu.append(EPISODE_S / (c2 - c0))
         sps.append(n_ticks * backend.substeps / (t2 - t1))
+    if profiler is not None:
+        profiler.disable()
     # ceiling: bare physics steps of the same world
     backend.reset(throws[1])
     n = n_ticks * backend.substeps
@@ -139,12 +146,24 @@ def main() -> None:
     ap.add_argument("--solver-iterations", type=int, default=None, help="default: SimConfig's")
     ap.add_argument("--baseline", default=None, help="commit to measure too (before/after in one run)")
     ap.add_argument("--rounds", type=int, default=3, help="alternations of current and baseline")
+    ap.add_argument("--profile", type=int, default=0, metavar="N",
+                    help="profile the episodes (cProfile, CPU time) and print the top N functions "
+                         "by own and by cumulative time instead of writing results")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     if args.worker:
         print(json.dumps(measure(args.episodes, args.physics_rate, args.solver_iterations)))
+        return
+    if args.profile:
+        import cProfile
+        import pstats
+
+        profiler = cProfile.Profile(time.process_time)
+        measure(args.episodes, args.physics_rate, args.solver_iterations, profiler)
+        for key in ("tottime", "cumulative"):
+            pstats.Stats(profiler).sort_stats(key).print_stats(args.profile)
         return
     import pybullet as p
 
