@@ -7,7 +7,7 @@
 #   (c) SQP's planner latency: controller.latency_mode=modelled, controller.modelled_solve_s
 # Then the static-head restitution each pocket value means (benchmarks/net_response.py's centre
 # drop, head up, 5.5 m/s, 600 Hz) -> SWEEP_DIR/_axis_notes.json (the report writes it
-# under the tick labels) and benchmarks/results/sensitivity.json.
+# under the tick labels) and, with every curve's catch rates, benchmarks/results/sensitivity.json.
 #   nice -n 10 bash benchmarks/sensitivity_study.sh [TRIALS] [SWEEP_DIR] [OUT_JSON]
 #   (defaults: 50 throws per point, multirun/sensitivity, benchmarks/results/sensitivity.json)
 #   python -m reports multirun/sensitivity --out /work/runs/f/report
@@ -33,7 +33,7 @@ sqp controller.latency_mode=paper backend.net.stiffness_n_per_m=$K
 bgs backend.net.stiffness_n_per_m=$K
 mkdir -p "$DIR"
 python - "$HC" "$K" "$DIR" "$OUT" <<'PY'
-"""Static-head restitution of each swept pocket value (net_response's centre drop)."""
+"""Static-head restitution of each swept pocket value (net_response's centre drop); the curves."""
 import dataclasses, json, math, sys
 from pathlib import Path
 sys.path.insert(0, "benchmarks")
@@ -56,8 +56,15 @@ for key, field, values in (("backend.net.hunt_crossley_n_s_per_m2", "hunt_crossl
                      "max_deflection_m": r.max_deflection_m, "contact_s": r.contact_s})
         print(f"{key}={text}: e_normal {e}, deflection {1e3 * r.max_deflection_m:.1f} mm")
 Path(sys.argv[3], "_axis_notes.json").write_text(json.dumps(notes, indent=1) + "\n")
+from reports.build import _job_overrides  # noqa: E402  (the report's own table of the sweep)
+from reports.load import load_dirs  # noqa: E402
+from reports.tables import sensitivity_table  # noqa: E402
+trials = load_dirs([Path(sys.argv[3])]).trials
+curves = sensitivity_table(trials, _job_overrides(trials)).to_dict(orient="records")
 Path(sys.argv[4]).write_text(json.dumps(
-    {"benchmark": "sensitivity_study restitution", "command": "bash benchmarks/sensitivity_study.sh",
-     "speed_mps": SPEED, "physics_rate_hz": RATE, "net_defaults": dataclasses.asdict(base), "restitution": rows},
+    {"benchmark": "sensitivity_study", "command": "bash benchmarks/sensitivity_study.sh",
+     "sweep": sys.argv[3], "git_commits": sorted(set(trials["git_commit"].astype(str))),
+     "catch_rate": curves, "restitution_speed_mps": SPEED, "physics_rate_hz": RATE,
+     "net_defaults": dataclasses.asdict(base), "restitution": rows},
     indent=1, default=float) + "\n")
 PY
