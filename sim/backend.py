@@ -4,7 +4,8 @@ Physics runs at ``physics_rate_hz`` (a whole multiple of the 75 Hz control rate)
 (q, qd) go through a configurable transport delay to a PD position/velocity motor with the
 URDF's effort (torque) limits; between ticks the position target is extrapolated along the
 commanded velocity (first-order hold), as a (q, qd) command means. The ball feels gravity
-(PyBullet), and drag + Magnus from :func:`harness.ball.aero_force` applied every physics step
+(PyBullet; released with the half-step velocity that makes PyBullet's step a leapfrog, so its
+flight converges in the time step), and drag + Magnus from :func:`harness.ball.aero_force` applied every physics step
 with ``applyExternalForce`` (PyBullet's own damping is off), for the world's ball of the trial:
 C_D and lift scale drawn by :func:`harness.ball.draw_trial_ball` from the ball's ``variation``
 with the trial's own random stream (every controller meets the same ball), times
@@ -247,7 +248,7 @@ class PyBulletBackend:
         for j, qj in zip(self._joints, q0):
             p.resetJointState(self._robot_id, j, float(qj), 0.0, physicsClientId=c)
         p.resetBasePositionAndOrientation(self._ball_id, throw.release_pos, [0, 0, 0, 1], physicsClientId=c)
-        p.resetBaseVelocity(self._ball_id, throw.release_vel, throw.spin, physicsClientId=c)
+        p.resetBaseVelocity(self._ball_id, self._staggered_release_velocity(throw), throw.spin, physicsClientId=c)
         self._throw = throw
         self._head_seen = None
         self._step_index = 0
@@ -367,6 +368,19 @@ class PyBulletBackend:
         self._cmd_q_list = [float(x) for x in q]
         self._cmd_qd_list = [float(x) for x in qd]
         self._cmd_t = t_effective
+
+    def _staggered_release_velocity(self, throw: ThrowSpec) -> tuple[float, float, float]:
+        """The ball's velocity half a step before release, v0 - a(v0) dt / 2 (m/s, world).
+
+        PyBullet's semi-implicit Euler step (v += a dt; x += v dt) started from v0 leaves a
+        flying ball g t dt / 2 low (6.5 mm at 0.8 s at 600 Hz), so the flight, and every outcome
+        after it, changed with physics_rate_hz. Started from the half-step velocity the same
+        step is the leapfrog scheme: exact under gravity alone, second order with drag, so
+        the flight converges in the time step (its velocity reads are then the mid-step ones)."""
+        v0 = np.asarray(throw.release_vel, dtype=float)
+        f = np.asarray(aero_force_point(v0, throw.spin, self.world_ball), dtype=float) * self.cfg.drag_scale
+        a0 = GRAVITY + f / self.world_ball.mass_kg
+        return tuple(float(x) for x in v0 - 0.5 * self.dt * a0)
 
     def _physics_step(self) -> None:
         c = self.client

@@ -155,7 +155,7 @@ def test_compute_time_delays_the_command(robot):
 
 def test_simulated_flight_matches_the_ball_model(backend, robot):
     """PyBullet's ball (gravity by Bullet, drag + Magnus applied every step) against
-    harness.ball.integrate: within 1 cm after 0.6 s of flight (Bullet's first-order step)."""
+    harness.ball.integrate of the nominal ball: within 1 cm after 0.6 s (the trial draws its own C_D, lift)."""
     from harness.ball import integrate
 
     th = mechanical_throws(1)[0]
@@ -165,6 +165,31 @@ def test_simulated_flight_matches_the_ball_model(backend, robot):
     p_model = integrate(th.release_pos, th.release_vel, th.spin, [obs.t], LACROSSE).position
     err = np.linalg.norm(backend.ground_truth().ball_pos - p_model[0])
     assert err < 0.01, f"{err * 1e3:.1f} mm"
+
+
+def _ball_after(robot, throw, rate_hz: float, t_end: float) -> tuple[np.ndarray, object]:
+    b = PyBulletBackend(SimConfig(physics_rate_hz=rate_hz, **PERFECT), robot=robot)
+    try:
+        obs = b.reset(throw)
+        while obs.t < t_end - 1e-9:
+            obs = b.step(Command(q=robot.home, qd=np.zeros(7)))
+        return np.array(b.ground_truth().ball_pos), b.world_ball
+    finally:
+        b.close()
+
+
+def test_ball_flight_converges_in_the_time_step(robot):
+    """Released with the half-step velocity, PyBullet's step is a leapfrog: the free flight at
+    600 and 1200 Hz agrees to 0.2 mm after 0.6 s, and with the RK4 model of the trial's own
+    ball to 0.5 mm (started from v0 it was g t dt / 2 low: 4.9 mm at 600 Hz, 2.5 mm at 1200 Hz)."""
+    from harness.ball import integrate
+
+    th = mechanical_throws(1)[0]
+    p600, ball = _ball_after(robot, th, 600.0, 0.6)
+    p1200, _ = _ball_after(robot, th, 1200.0, 0.6)
+    p_model = integrate(th.release_pos, th.release_vel, th.spin, [0.6], ball).position[0]
+    assert np.linalg.norm(p600 - p1200) < 2e-4, (p600 - p1200) * 1e3
+    assert np.linalg.norm(p600 - p_model) < 5e-4, (p600 - p_model) * 1e3
 
 
 def test_scalar_aero_force_equals_array_version():
