@@ -1,6 +1,9 @@
 # @package _global_
 # Fine-tune the hybrid's policy phase where the hybrid uses it: after SQP hands over, for the
-# final approach and the cradle (BGS on the policy's 3,255 weights, from controller.checkpoint).
+# final approach up to the cradle's take-over (BGS on the policy's 3,255 weights, from
+# controller.checkpoint). The switch is 0.15 s before the predicted closest approach so the
+# phase outlasts the servo's 40 ms dead time (at the hybrid's default 0.05 s with the cradle
+# 0.04 s before it, the policy drives ~1 tick). Not yet run on the credible world.
 # The best checkpoint (best.npz) is a controller.checkpoint for controller=hybrid.
 #   python -m harness.tune tune=hybrid_policy
 defaults:
@@ -10,7 +13,7 @@ controller:
   intercept:
     latency_mode: modelled  # SQP's solves charged modelled_solve_s: rollouts replay bit for bit
   switch_rule: time
-  switch_time_s: 0.05
+  switch_time_s: 0.15
 
 tune:
   strategy: bgs

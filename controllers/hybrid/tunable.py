@@ -3,10 +3,11 @@
 * :class:`HybridSwitchTunable` (``tune=hybrid_switch``): each worker builds one
   :class:`HybridController` (its SQP phase compiles or loads its solver once, its policy loads
   once); a candidate only replaces the switch fields of the controller's config (read at every
-  tick): the switch thresholds and the cradle's lead ``cradle_lead_s``. Export: a ``# @package controller`` YAML of the tuned values (``name: hybrid_tuned``).
+  tick): the switch thresholds and the cradle's lead ``cradle_lead_s``. Export: a
+  ``# @package controller`` YAML of the tuned values (``name: hybrid_tuned``).
 * :class:`HybridPolicyTunable` (``tune=hybrid_policy``): the policy phase's own parameters,
-  trained where the hybrid uses them — after SQP's hand-over, for the final approach and the
-  cradle (the paper's "limits the complexity of the BB policy to just capturing the correct
+  trained where the hybrid uses them — after SQP's hand-over, for the final approach (and the
+  cradle with ``cradle_on: never``; the paper's "limits the complexity of the BB policy to just capturing the correct
   cradling behavior"). It composes the policy plugin's tunable, named by ``policy_tunable``'s
   ``_target_`` (e.g. ``controllers.bgs.tunable.policy_from_checkpoint``, called with the policy
   phase's validated config), so this package imports no other plugin. Export: the policy
