@@ -6,3 +6,4 @@ defaults:
   - sqp
   - /tune/tuned/sqp_cma@_here_
   - _self_
+name: sqp_tuned   # the option the user typed (the tuned file alone, +tune/tuned=sqp_cma, names it sqp_cma_tuned)
