@@ -12,8 +12,8 @@ available at ``t_c - delta`` is propagated with :class:`harness.ball.Predictor` 
 time the true ball crosses x = ``CATCH_X``. The error is |p_hat(t_c) - p(t_c)|. Two pipelines
 see identical measurements (same seeds): drag filter + drag predictor, and ballistic filter +
 ballistic predictor (the paper's Newtonian predictor); a third, ``drag_noisy_rig``, is the drag
-pipeline with the rig twice as noisy as the filter's own noise model assumes (sim_shifted's
-``noise_scale``). ``--sweep`` adds a process-noise sweep
+pipeline with the rig twice as noisy as the filter's own noise model assumes
+(``noise_scale=2``, sim_shifted's value before its calibration). ``--sweep`` adds a process-noise sweep
 (the basis of ``PerceptionConfig.process_accel_sigma``'s default).
 
 Writes JSON (default ``benchmarks/results/perception_error.json``) and prints the table.
