@@ -18,6 +18,11 @@ python -m harness -m controller=sqp,sqp_tuned thrower=$S backend=sim_shifted con
 python -m harness -m controller=bgs_finetuned thrower=$S backend=sim_shifted $C
 python -m harness -m controller=sqp,sqp_tuned thrower=$T backend=sim controller.latency_mode=paper $C
 python -m harness -m controller=bgs thrower=$T backend=sim $C
-python -m harness -m controller=hybrid,hybrid_tuned thrower=$T backend=sim controller.intercept.latency_mode=paper $C
+# (one command per hybrid: controller.intercept.* exists only once the controller is a hybrid)
+for H in hybrid hybrid_tuned; do
+  python -m harness -m controller=$H thrower=$T backend=sim controller.intercept.latency_mode=paper $C
+done
 python -m harness -m controller=hold thrower=$T backend=sim $C
-python -m harness -m controller=hybrid,hybrid_tuned thrower=mechanical,hand_lob backend=sim_shifted controller.intercept.latency_mode=paper $C
+for H in hybrid hybrid_tuned; do
+  python -m harness -m controller=$H thrower=mechanical,hand_lob backend=sim_shifted controller.intercept.latency_mode=paper $C
+done

@@ -26,6 +26,7 @@ import json
 import math
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -257,6 +258,13 @@ def _advance_wall(backend: Backend, trace: _TraceBuilder, cmd: Command, t_prev: 
     return obs, int(obs.t - t_prev > DEADLINE_GAP_PERIODS * CONTROL_PERIOD_S)
 
 
+class TrialResult(NamedTuple):
+    """What :func:`run_trial` returns (named fields; unpacks as ``record, trace``)."""
+
+    record: TrialRecord
+    trace: EpisodeTrace | None  # None for an unreachable throw (recorded, not run)
+
+
 def run_trial(
     controller: Controller,
     backend: Backend,
@@ -264,7 +272,7 @@ def run_trial(
     robot,
     cfg: LoopConfig,
     identity: RunIdentity,
-) -> tuple[TrialRecord, EpisodeTrace | None]:
+) -> TrialResult:
     """One trial -> its record (and trace). Unreachable throws are recorded, not run."""
     wall = time.perf_counter()
     trace = None
@@ -345,4 +353,4 @@ def run_trial(
         git_commit=git_commit(),
         extra=json.dumps(extra, sort_keys=True, default=float),
     )
-    return record, trace
+    return TrialResult(record, trace)

@@ -69,10 +69,10 @@ def test_experiment_presets_compose():
         ("backend.physics_rate_hz=1000", "backend.physics_rate_hz", "whole multiple"),
         ("backend.physics_rate_hz=240", "backend.physics_rate_hz", "whole multiple"),
         ("backend.pd_delay_s=-0.01", "backend.pd_delay_s", "[0, 0.2]"),
-        ("backend.perception.rate_hz=-5", "perception.rate_hz", "(0.0, 10000.0]"),
+        ("backend.perception.rate_hz=-5", "perception.rate_hz", "(0, 10000]"),
         ("loop.latency_mode=fast", "loop.latency_mode", "['measured', 'modelled']"),
         ("predictor.model=magic", "predictor.model", "['ballistic', 'drag']"),
-        ("ball.mass_kg=0", "ball.mass_kg", "[0.001, 10.0]"),
+        ("ball.mass_kg=0", "ball.mass_kg", "[0.001, 10]"),
     ],
 )
 def test_out_of_range_values_name_field_and_range(override, field, allowed):

@@ -3,6 +3,8 @@ on the same task at equal episode budgets write logs of the same format."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import csv
 import os
 import signal
@@ -145,7 +147,7 @@ def test_tuned_controller_options_equal_the_tuned_files_and_are_paper_rows():
         with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
             a = validate(compose(config_name="config", overrides=[f"controller={option}"])).controller
             b = validate(compose(config_name="config", overrides=[f"controller={base}", f"+tune/tuned={tuned}"])).controller
-        assert a == b and a.name.endswith("_tuned")
+        assert dataclasses.replace(a, name=b.name) == b and a.name == option  # the option names itself
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         paper = compose(config_name="config", overrides=["+experiment=paper"], return_hydra_config=True)
     rows = str(paper.hydra.sweeper.params.controller).split(",")
