@@ -102,6 +102,9 @@ def _provenance(doc: Doc, data: ReportData) -> None:
             f"{len(trials)} trials in {jobs} job(s); controllers: {', '.join(sorted(set(trials['controller'])))}; "
             f"backends: {', '.join(sorted(set(trials['backend'])))}; conditions: {', '.join(ordered_conditions(trials))}."
         )
+        if data.common_overrides:
+            lines.append(f"Every job ran with {', '.join(f'`{o}`' for o in data.common_overrides)} "
+                         "(left out of the condition labels).")  # fmt: skip
         prov = sorted(set(zip(trials["package_version"].astype(str), trials["git_commit"].astype(str))))
         lines.append("Records written by " + "; ".join(f"agile-catching {v} at commit `{c}`" for v, c in prov)
                      + f" (schema version {SCHEMA_VERSION}).")  # fmt: skip

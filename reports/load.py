@@ -81,6 +81,7 @@ class ReportData:
     incomplete: list[Incomplete] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)  # refused records, broken logs, duplicates
     sources: list[str] = field(default_factory=list)
+    common_overrides: list[str] = field(default_factory=list)  # shared by every job: not in condition labels
 
     @property
     def has_trials(self) -> bool:
@@ -118,10 +119,30 @@ def label_job(df: pd.DataFrame, job_path: Path, overrides: dict[str, str] | None
     cond = df["thrower"].astype(str)
     if math.isfinite(yaw):
         cond = cond + f" {yaw:+.1f}°"
-    if other_ov:
-        cond = cond + f" [{','.join(f'{k}={v}' for k, v in sorted(other_ov.items()))}]"
-    df["condition"] = cond
+    df["_condition_base"] = cond
+    df["_condition_overrides"] = ",".join(f"{k}={v}" for k, v in sorted(other_ov.items()))
+    df["condition"] = _with_overrides(cond, df["_condition_overrides"].iloc[0] if len(df) else "")
     return df
+
+
+def _with_overrides(base, overrides: str):
+    return base + f" [{overrides}]" if overrides else base
+
+
+def drop_common_overrides(trials: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """Condition labels without the overrides every job shares (``loop.latency_mode=modelled``
+    on a whole study says nothing about one condition); returns them for the provenance line."""
+    if "_condition_overrides" not in trials or not len(trials):
+        return trials, []
+    sets = [set(filter(None, o.split(","))) for o in trials["_condition_overrides"].unique()]
+    common = sorted(set.intersection(*sets)) if sets else []
+    if not common:
+        return trials, []
+    trials = trials.copy()
+    kept = [",".join(x for x in o.split(",") if x and x not in common) for o in trials["_condition_overrides"]]
+    trials["_condition_overrides"] = kept
+    trials["condition"] = [_with_overrides(b, o) for b, o in zip(trials["_condition_base"], kept)]
+    return trials, common
 
 
 def condition_sort_key(condition: str, thrower: str, yaw: float) -> tuple:
@@ -212,7 +233,7 @@ def load_dirs(dirs: list[Path], exclude: Path | None = None) -> ReportData:
                 f"seed and trial as an earlier directory) from: {', '.join(jobs)}"
             )
             trials = trials.loc[~dup].reset_index(drop=True)
-        data.trials = trials
+        data.trials, data.common_overrides = drop_common_overrides(trials)
     if not data.has_trials and not data.logs:
         lines = [*data.problems, *(f"{i.job}: {i.status}" for i in data.incomplete)]
         detail = ("; ".join(lines)) if lines else "no records"
