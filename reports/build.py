@@ -105,6 +105,9 @@ def _provenance(doc: Doc, data: ReportData) -> None:
         if data.common_overrides:
             lines.append(f"Every job ran with {', '.join(f'`{o}`' for o in data.common_overrides)} "
                          "(left out of the condition labels).")  # fmt: skip
+        if data.controller_overrides:
+            lines.append("Controllers that ran with one set of overrides throughout, labelled by name: "
+                         + "; ".join(f"`{o}`" for o in data.controller_overrides) + ".")  # fmt: skip
         prov = sorted(set(zip(trials["package_version"].astype(str), trials["git_commit"].astype(str))))
         lines.append("Records written by " + "; ".join(f"agile-catching {v} at commit `{c}`" for v, c in prov)
                      + f" (schema version {SCHEMA_VERSION}).")  # fmt: skip

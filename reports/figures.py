@@ -64,8 +64,9 @@ def save(fig, out_dir: Path, name: str, caption: str) -> Figure:
 
 
 # One colour per controller in every figure of every report (not by position in the data).
-CONTROLLER_COLOURS = {"sqp": "tab:blue", "bgs": "tab:orange", "hold": "tab:gray", "hybrid": "tab:green"}
-_OTHER_COLOURS = ("tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
+CONTROLLER_COLOURS = {"sqp": "tab:blue", "bgs": "tab:orange", "hold": "tab:gray", "hybrid": "tab:green",
+                      "sqp_tuned": "tab:purple", "bgs_finetuned": "tab:red", "hybrid_tuned": "tab:olive"}
+_OTHER_COLOURS = ("tab:brown", "tab:pink", "tab:cyan", "gold", "navy", "teal")
 
 
 def controller_colour(controller: str) -> str:
@@ -118,7 +119,7 @@ def catch_vs_speed(catch: pd.DataFrame, trials: pd.DataFrame, style: Style, out_
     allrows = catch.loc[(catch["split"] == "all") & catch["condition"].isin([t for t, _ in SPEED_THROWERS])]
     if not len(allrows) or not (allrows["n"] > 0).any():
         return None
-    fig, ax = plt.subplots(figsize=(6.6, 3.8), layout="constrained")
+    fig, ax = plt.subplots(figsize=(9.5, 4.2), layout="constrained")
     series = _series(allrows)
     x = np.arange(len(SPEED_THROWERS), dtype=float)
     width = 0.08 * (len(series) - 1)
@@ -150,7 +151,7 @@ def catch_vs_yaw(catch: pd.DataFrame, style: Style, out_dir: Path) -> Figure | N
     allrows = catch.loc[(catch["split"] == "all") & np.isfinite(catch["yaw_cmd_deg"].astype(float))]
     if not len(allrows) or not (allrows["n"] > 0).any():
         return None
-    fig, ax = plt.subplots(figsize=(7.0, 3.8), layout="constrained")
+    fig, ax = plt.subplots(figsize=(9.5, 4.2), layout="constrained")
     xs = np.array(sorted(set(allrows["yaw_cmd_deg"].astype(float))))
     keys = allrows.drop_duplicates(["backend", "controller", "thrower"])
     multi_thrower = keys["thrower"].nunique() > 1

@@ -82,6 +82,7 @@ class ReportData:
     problems: list[str] = field(default_factory=list)  # refused records, broken logs, duplicates
     sources: list[str] = field(default_factory=list)
     common_overrides: list[str] = field(default_factory=list)  # shared by every job: not in condition labels
+    controller_overrides: list[str] = field(default_factory=list)  # "name: overrides" left out of controller labels
 
     @property
     def has_trials(self) -> bool:
@@ -119,6 +120,8 @@ def label_job(df: pd.DataFrame, job_path: Path, overrides: dict[str, str] | None
     cond = df["thrower"].astype(str)
     if math.isfinite(yaw):
         cond = cond + f" {yaw:+.1f}°"
+    df["_controller_overrides"] = ",".join(
+        f"{k}={v}" for k, v in sorted(overrides.items()) if k.startswith("controller."))
     df["_condition_base"] = cond
     df["_condition_overrides"] = ",".join(f"{k}={v}" for k, v in sorted(other_ov.items()))
     df["condition"] = _with_overrides(cond, df["_condition_overrides"].iloc[0] if len(df) else "")
@@ -127,6 +130,22 @@ def label_job(df: pd.DataFrame, job_path: Path, overrides: dict[str, str] | None
 
 def _with_overrides(base, overrides: str):
     return base + f" [{overrides}]" if overrides else base
+
+
+def drop_shared_controller_overrides(trials: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """A controller that ran with one set of ``controller.*`` overrides in every job of the
+    report is labelled by its name alone (``sqp``, not ``sqp [controller.latency_mode=paper]``);
+    several variants of one controller keep their bracketed labels. Returns the dropped ones."""
+    if "_controller_overrides" not in trials or not len(trials):
+        return trials, []
+    trials = trials.copy()
+    notes = []
+    for name, rows in trials.groupby("controller_name", sort=True):
+        variants = rows["_controller_overrides"].unique()
+        if len(variants) == 1 and variants[0]:
+            trials.loc[rows.index, "controller"] = name
+            notes.append(f"{name}: {variants[0]}")
+    return trials, notes
 
 
 def drop_common_overrides(trials: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
@@ -233,7 +252,8 @@ def load_dirs(dirs: list[Path], exclude: Path | None = None) -> ReportData:
                 f"seed and trial as an earlier directory) from: {', '.join(jobs)}"
             )
             trials = trials.loc[~dup].reset_index(drop=True)
-        data.trials, data.common_overrides = drop_common_overrides(trials)
+        trials, data.common_overrides = drop_common_overrides(trials)
+        data.trials, data.controller_overrides = drop_shared_controller_overrides(trials)
     if not data.has_trials and not data.logs:
         lines = [*data.problems, *(f"{i.job}: {i.status}" for i in data.incomplete)]
         detail = ("; ".join(lines)) if lines else "no records"
