@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from harness.ball import GRAVITY, BallParams, aero_force_point, draw_trial_ball
+from harness.ball import GRAVITY, STREAM_BALL_AERO, BallParams, aero_force_point, draw_trial_ball
 from harness.clock import SimulatedClock
 from harness.protocols import (
     CONTROL_PERIOD_S,
@@ -59,7 +59,7 @@ STREAM_WORLD = 101  # trial_rng stream ids of the simulator's own randomness
 STREAM_PERCEPTION = 102
 STREAM_JOINT_SENSOR = 103
 STREAM_PROXIMITY = 104
-STREAM_BALL_AERO = 105
+# STREAM_BALL_AERO (the world ball's C_D / lift draw) is harness.ball's: the emulated cell draws the same ball
 OCCLUSION_GATE_M = 0.5  # m, ball-to-head distance under which the pocket mesh is ray-tested
 
 
