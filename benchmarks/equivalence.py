@@ -1,8 +1,10 @@
 """Behaviour-equivalence check: per-trial records of a baseline commit vs the current tree.
 
 Runs the same fixed subset of the study (default: hold, sqp, bgs x mechanical, slow, hand_lob x
-10 throws, ``loop.latency_mode=modelled`` so no decision depends on wall time) twice, each time
-through the tree's own CLI (``python -m harness -m ...``) in its own process:
+10 throws, ``loop.latency_mode=modelled`` so the loop charges no wall time; SQP's own planner
+latency is the measured solve time by default, so compare SQP with ``--override
+controller.latency_mode=modelled`` (and the hybrid with ``controller.intercept.latency_mode=modelled``)
+for records that can be identical) twice, each time through the tree's own CLI (``python -m harness -m ...``) in its own process:
 
 * in a temporary ``git worktree`` of the baseline commit (default 17123af, before the
   architecture refactor), and
