@@ -90,6 +90,7 @@ def sweep(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True).sort_values(["job", "trial"]).reset_index(drop=True)
 
 
+@pytest.mark.slow  # 41 s; joblib sweeps stay covered in the default run by test_sweep_refusals.py
 def test_serial_and_joblib_sweeps_give_identical_records(tmp_path):
     modelled = "controller.latency_mode=modelled"  # SQP's default (measured) depends on the machine's load
     serial = sweep(tmp_path, "serial", "thrower=mechanical,slow", modelled)
