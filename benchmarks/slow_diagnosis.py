@@ -182,14 +182,8 @@ def contact_features(robot, probe: dict[str, np.ndarray], record, trace, plan, g
     if not len(probe["t"]):
         return _nan_features(record.trial, record.outcome, record.controller_mode, t_f)
     t = probe["t"]
-    Q, QD = probe["q"], probe["qd"]
-    P, R = robot.fk_pose_batch(Q)
-    J = np.array([robot.jacobian(q) for q in Q])
-    V = np.einsum("bij,bj->bi", J[:, :3], QD)
-    W = np.einsum("bij,bj->bi", J[:, 3:], QD)
-    rel = probe["ball_pos"] - P
+    P, R, V, W, rel, v_point = _head_kinematics(robot, probe)
     local = np.einsum("bji,bj->bi", R, rel)  # head-frame ball centre
-    v_point = V + np.cross(W, rel)  # head material point under the ball
     vrel = np.einsum("bji,bj->bi", R, probe["ball_vel"] - v_point)
     net = probe["in_contact"] & (probe["side"] > 0)
     back = probe["in_contact"] & (probe["side"] < 0)
@@ -270,16 +264,24 @@ def contact_features(robot, probe: dict[str, np.ndarray], record, trace, plan, g
     )
 
 
-def head_frame_series(robot, probe: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Time series of the ball in the head frame (t, centre (T, 3), relative velocity (T, 3)),
-    the pocket's material-point velocity under the ball along head y and the head's |omega|."""
+def _head_kinematics(robot, probe: dict[str, np.ndarray]):
+    """Per probe sample: head origin P (T, 3), rotation R (T, 3, 3), linear velocity V (T, 3),
+    angular velocity W (T, 3), ball centre
+    relative to the head origin ``rel`` (T, 3), and the velocity of the head's material point
+    under the ball (T, 3), world frame."""
     Q, QD = probe["q"], probe["qd"]
     P, R = robot.fk_pose_batch(Q)
     J = np.array([robot.jacobian(q) for q in Q])
     V = np.einsum("bij,bj->bi", J[:, :3], QD)
     W = np.einsum("bij,bj->bi", J[:, 3:], QD)
     rel = probe["ball_pos"] - P
-    v_point = V + np.cross(W, rel)
+    return P, R, V, W, rel, V + np.cross(W, rel)
+
+
+def head_frame_series(robot, probe: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Time series of the ball in the head frame (t, centre (T, 3), relative velocity (T, 3)),
+    the pocket's material-point velocity under the ball along head y and the head's |omega|."""
+    _, R, _, W, rel, v_point = _head_kinematics(robot, probe)
     return {"t": probe["t"], "local": np.einsum("bji,bj->bi", R, rel),
             "vrel": np.einsum("bji,bj->bi", R, probe["ball_vel"] - v_point),
             "net_vy": np.einsum("bi,bi->b", v_point, R[:, :, 1]), "w": np.linalg.norm(W, axis=1),

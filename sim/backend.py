@@ -369,6 +369,13 @@ class PyBulletBackend:
         self._cmd_qd_list = [float(x) for x in qd]
         self._cmd_t = t_effective
 
+    def _aero_force(self, v, w) -> tuple[float, float, float]:
+        """Drag + Magnus on the trial's world ball at velocity ``v`` and spin ``w``, times
+        ``drag_scale`` (N, world)."""
+        fx, fy, fz = aero_force_point(v, w, self.world_ball)
+        k = self.cfg.drag_scale
+        return (k * fx, k * fy, k * fz)
+
     def _staggered_release_velocity(self, throw: ThrowSpec) -> tuple[float, float, float]:
         """The ball's velocity half a step before release, v0 - a(v0) dt / 2 (m/s, world).
 
@@ -378,8 +385,7 @@ class PyBulletBackend:
         step is the leapfrog scheme: exact under gravity alone, second order with drag, so
         the flight converges in the time step (its velocity reads are then the mid-step ones)."""
         v0 = np.asarray(throw.release_vel, dtype=float)
-        f = np.asarray(aero_force_point(v0, throw.spin, self.world_ball), dtype=float) * self.cfg.drag_scale
-        a0 = GRAVITY + f / self.world_ball.mass_kg
+        a0 = GRAVITY + np.asarray(self._aero_force(v0, throw.spin)) / self.world_ball.mass_kg
         return tuple(float(x) for x in v0 - 0.5 * self.dt * a0)
 
     def _physics_step(self) -> None:
@@ -393,9 +399,7 @@ class PyBulletBackend:
             self._drive_joints()
         ball = self._ball_id
         v, w = p.getBaseVelocity(ball, physicsClientId=c)
-        fx, fy, fz = aero_force_point(v, w, self.world_ball)
-        k = self.cfg.drag_scale
-        force = (k * fx, k * fy, k * fz)
+        force = self._aero_force(v, w)
         pos, _ = p.getBasePositionAndOrientation(ball, physicsClientId=c)
         p.applyExternalForce(ball, -1, force, pos, p.WORLD_FRAME, physicsClientId=c)
         self.pocket.before_step(pos, v, w, force)
