@@ -227,6 +227,14 @@ def config_hash(cfg: DictConfig, ignore: tuple[str, ...] = (), fingerprint_check
             node = node.get(part, {}) if isinstance(node, dict) else {}
         if isinstance(node, dict):
             node.pop(leaf, None)
+    replay = container.get("thrower", {}).get("replay_path")
+    if isinstance(replay, str) and replay:  # the recording's content, not only its path
+        from harness.recorded_throws import load_releases
+
+        try:
+            container["thrower"]["replay_sha256"] = load_releases(replay).fingerprint
+        except ValueError:
+            container["thrower"]["replay_sha256"] = "missing"
     ckpt = container.get("controller", {}).get("checkpoint")
     if fingerprint_checkpoint and isinstance(ckpt, str) and ckpt:
         container["controller"]["checkpoint_sha256"] = file_fingerprint(ckpt)
@@ -249,13 +257,20 @@ def validate(cfg: DictConfig) -> RunConfig:
             f"predictor.model must be one of ['ballistic', 'drag'], got {cfg.predictor.model!r}"
         )
     loop = _domain_of(cfg.loop, "loop")
+    thrower = _domain_of(cfg.thrower, "thrower")
+    recorded = thrower.recorded()
+    if recorded is not None and cfg.start_trial + cfg.trials > recorded.count:
+        raise ConfigError(
+            f"thrower.replay_path holds {recorded.count} releases: start_trial + trials must be <= "
+            f"{recorded.count}, got {cfg.start_trial} + {cfg.trials}"
+        )
     for group in ("controller", "thrower", "backend"):
         name = str(cfg[group].get("name", ""))
         if not name or "/" in name or name.strip() != name:
             raise ConfigError(f"{group}.name must be a non-empty name without '/' or spaces, got {name!r}")
     return RunConfig(
         controller=_domain_of(cfg.controller, "controller"),
-        thrower=_domain_of(cfg.thrower, "thrower"),
+        thrower=thrower,
         backend=_domain_of(cfg.backend, "backend"),
         ball=_domain_of(cfg.ball, "ball"),
         predictor_model=cfg.predictor.model,

@@ -48,6 +48,12 @@ Spin (``spin_mean_rps`` / ``spin_std_rps``, revolutions per second; ThrowSpec st
     Gaussian angle of std ``spin_axis_std_deg`` (adds side spin, curving the ball sideways;
     symmetric). Spin magnitudes are assumptions (no public figure for the thrower): sweep them.
 
+Replay (``replay_path`` set: a run directory or a CSV / Parquet table of releases)
+    Trial ``t`` throws recorded release ``t`` (:mod:`harness.recorded_throws`: a hardware run's
+    measured releases, so a simulated backend flies the balls a real cell saw); the other
+    release fields are then unused, the spin distribution only where the recording has no spin.
+    The same fixed variate block is drawn, so every other per-trial stream is unchanged.
+
 Intercept window (the ``reachable`` / ``intercept_*`` fields)
     The true flight (:func:`harness.ball.rk4_step`, full physics with the throw's spin and the
     given ball) is integrated with RK4 steps of ``PREDICTION_STEP_S`` = 10 ms, batched over
@@ -155,6 +161,9 @@ class ThrowerConfig:
     aim_x_m: float = 0.3
     # a throw is reachable if its predicted in-reach time is at least this
     min_window_s: float = MIN_WINDOW_S
+    # "" = draw releases from the fields above; a run directory or a CSV / Parquet table =
+    # replay its recorded releases, trial t = release t (harness.recorded_throws)
+    replay_path: str = ""
 
     def __post_init__(self) -> None:
         for fname in _OPTIONAL:  # convenience for Python callers: None == unused (nan)
@@ -181,8 +190,12 @@ class ThrowerConfig:
         """Raise ``ValueError`` naming ``thrower.<field>`` and the allowed range."""
         if not isinstance(self.name, str) or not self.name.strip():
             raise ValueError(f"thrower.name must be a non-empty string, got {self.name!r}")
+        if not isinstance(self.replay_path, str):
+            raise ValueError(f"thrower.replay_path must be a path string ('' = none), got {self.replay_path!r}")
+        if self.replay_path:
+            self.recorded()  # raises naming thrower.replay_path
         for f in fields(self):
-            if f.name == "name":
+            if f.name in ("name", "replay_path"):
                 continue
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -233,6 +246,15 @@ class ThrowerConfig:
                 f"thrower.yaw_max_deg (got [{self.yaw_min_deg!r}, {self.yaw_max_deg!r}]); "
                 "set right_fraction = -1 for a plain uniform yaw"
             )
+
+    def recorded(self):
+        """The releases ``replay_path`` holds (:class:`harness.recorded_throws.RecordedReleases`),
+        or None when the thrower draws its releases."""
+        if not self.replay_path:
+            return None
+        from harness.recorded_throws import load_releases
+
+        return load_releases(self.replay_path)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> "ThrowerConfig":
@@ -362,12 +384,38 @@ def sample_release(
     dirn = np.array([-math.cos(yr), math.sin(yr), 0.0])
     v0 = speed * dirn + np.array([0.0, 0.0, speed * math.tan(math.radians(elev))])
 
-    # backspin axis u x z, rolled about u (Rodrigues; u is perpendicular to the axis)
-    axis = np.cross(dirn, [0.0, 0.0, 1.0])
-    roll = math.radians(cfg.spin_axis_std_deg * n[7])
-    axis = axis * math.cos(roll) + np.cross(dirn, axis) * math.sin(roll)
-    spin = 2.0 * math.pi * (cfg.spin_mean_rps + cfg.spin_std_rps * n[6]) * axis
+    spin = _spin(cfg, dirn, n[6], n[7])
     return p0, v0, spin, math.degrees(math.atan2(v0[1], -v0[0]))
+
+
+def _spin(cfg: ThrowerConfig, dirn: np.ndarray, n_rate: float, n_roll: float) -> np.ndarray:
+    """Spin (rad/s, (3,)) for horizontal travel direction ``dirn`` from two standard normals:
+    backspin axis u x z, rolled about u (Rodrigues; u is perpendicular to the axis)."""
+    axis = np.cross(dirn, [0.0, 0.0, 1.0])
+    roll = math.radians(cfg.spin_axis_std_deg * n_roll)
+    axis = axis * math.cos(roll) + np.cross(dirn, axis) * math.sin(roll)
+    return 2.0 * math.pi * (cfg.spin_mean_rps + cfg.spin_std_rps * n_rate) * axis
+
+
+def _replayed_release(
+    cfg: ThrowerConfig, rng: np.random.Generator, trial: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Release ``trial`` of ``cfg.replay_path``; its spin, when the recording has none, drawn from
+    ``cfg``'s spin distribution with ``rng`` (the same variates :func:`sample_release` uses)."""
+    rec = cfg.recorded()
+    if not 0 <= trial < rec.count:
+        raise ValueError(f"thrower.replay_path holds {rec.count} releases; trial {trial} is beyond them")
+    rng.random(_N_UNIFORM)
+    n = rng.standard_normal(_N_NORMAL)
+    p0, v0 = rec.positions[trial].copy(), rec.velocities[trial].copy()
+    yaw = math.degrees(math.atan2(v0[1], -v0[0]))
+    if rec.spins is not None:
+        spin = rec.spins[trial].copy()
+    else:
+        h = math.hypot(v0[0], v0[1])
+        dirn = np.array([v0[0] / h, v0[1] / h, 0.0]) if h > 0 else np.array([-1.0, 0.0, 0.0])
+        spin = _spin(cfg, dirn, n[6], n[7])
+    return p0, v0, spin, yaw
 
 
 # --------------------------------------------------------------------------------------------
@@ -501,7 +549,8 @@ def make_ledger(
     if isinstance(n_trials, bool) or not isinstance(n_trials, (int, np.integer)) or n_trials < 0:
         raise ValueError(f"n_trials must be a non-negative integer, got {n_trials!r}")
     trials = range(int(start), int(start) + int(n_trials))
-    releases = [sample_release(cfg, throw_rng(seed, cfg.name, t)) for t in trials]
+    draw = _replayed_release if cfg.replay_path else (lambda c, rng, _t: sample_release(c, rng))
+    releases = [draw(cfg, throw_rng(seed, cfg.name, t), t) for t in trials]
     out: list[ThrowSpec] = []
     for c in range(0, len(releases), _CHUNK):
         chunk = releases[c : c + _CHUNK]

@@ -38,3 +38,4 @@ aim_height_m: 1.2
 aim_height_std_m: 0.3
 aim_x_m: 0.3
 min_window_s: 0.04
+replay_path: ""          # a run dir or CSV/Parquet of releases to replay instead (harness/recorded_throws.py)

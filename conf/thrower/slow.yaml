@@ -27,3 +27,4 @@ aim_height_m: .nan       # a machine does not aim
 aim_height_std_m: 0.0
 aim_x_m: 0.3
 min_window_s: 0.04
+replay_path: ""          # a run dir or CSV/Parquet of releases to replay instead (harness/recorded_throws.py)
