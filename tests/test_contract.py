@@ -47,12 +47,17 @@ def _run(controller: str, backend: str, trials: int):
             f"trials={trials}", "loop.latency_mode=modelled",
             *([PLANNER_LATENCY[controller]] if controller in PLANNER_LATENCY else [])])
     run = validate(cfg)
+    ledger = [t for t in make_ledger(run.thrower, 0, 12, ROBOT.workspace(), run.ball) if t.reachable][:trials]
+    return _run_ledger(run, ledger)
+
+
+def _run_ledger(run, ledger):
+    """Records of ``ledger``'s throws under the validated ``run`` (fresh controller and backend)."""
     predictor = Predictor(model=run.predictor_model, ball=run.ball)
     be = build_backend(run, ROBOT)
     ctl = build_controller(run, ROBOT, predictor)
-    ident = RunIdentity(seed=0, controller=run.controller.name, thrower="mechanical",
+    ident = RunIdentity(seed=0, controller=run.controller.name, thrower=run.thrower.name,
                         backend=run.backend.name, config_hash=run.config_hash)
-    ledger = [t for t in make_ledger(run.thrower, 0, 12, ROBOT.workspace(), run.ball) if t.reachable][:trials]
     try:
         return [run_trial(ctl, be, throw, ROBOT, run.loop, ident)[0] for throw in ledger]
     finally:

@@ -141,3 +141,25 @@ def test_the_config_hash_follows_the_recordings_content(tmp_path):
     df.loc[0, "release_vx"] -= 0.1
     df.to_csv(path, index=False, float_format="%.17g")
     assert config_hash(_compose(overrides)) != first  # same path, other throws: another configuration
+
+
+def test_replaying_a_ledgers_releases_reproduces_its_trials(tmp_path):
+    """The replayed throw is the thrown ball, and every other per-trial stream (perception noise,
+    the world's ball, ...) is keyed by (seed, thrower, trial) as before: SQP's records repeat."""
+    from tests.test_contract import _run_ledger
+
+    register()
+    with initialize_config_dir(config_dir=str(CONF.parent), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[
+            "controller=sqp", "backend=sim", "thrower=mechanical", "loop.latency_mode=modelled",
+            "controller.latency_mode=modelled"])
+    run = validate(cfg)
+    drawn = make_ledger(run.thrower, 0, 6, WS, run.ball)
+    path = tmp_path / "drawn.csv"
+    _table(drawn).to_csv(path, index=False, float_format="%.17g")
+    replayed = make_ledger(replace(run.thrower, replay_path=str(path)), 0, 6, WS, run.ball)
+    picks = [i for i, t in enumerate(drawn) if t.reachable][:2]
+    a, b = _run_ledger(run, [drawn[i] for i in picks]), _run_ledger(run, [replayed[i] for i in picks])
+    assert any(r.caught for r in a)
+    for ra, rb in zip(a, b):
+        assert (ra.outcome, ra.closest_distance_m, ra.catch_time_s) == (rb.outcome, rb.closest_distance_m, rb.catch_time_s)
