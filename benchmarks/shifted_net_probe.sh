@@ -13,6 +13,10 @@
 # 75 -> 2 % (the added failures all bounce-outs). No pair of these values puts mechanical at
 # 80-85 % and hand lobs at 62-75 % together (lobs stay >= 77 % wherever mechanical is >= 63 %),
 # so the pocket's material is not used to calibrate.
+# Pre-compensated as footnote 1 suggests (controller.command_lead_s=0.04, the second sweep below,
+# lam 3000, 2026-12-15, 100 throws; mechanical / hand lob %): k 1500 96 / 96.0, 2000 94 / 94.9,
+# 2500 99 / 83.8, 3000 21 / 88.9 (every failure a bounce-out). The same cliff for mechanical
+# throws (99 -> 21 % from 2500 to 3000 N/m), lobs >= 83.8 % throughout: no stiffness meets both.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 N=${1:-100}
@@ -21,3 +25,6 @@ python -m harness -m controller=sqp thrower=mechanical,hand_lob backend=sim_shif
     progress=false loop.latency_mode=modelled trials=$N seed=101 \
     backend.net.hunt_crossley_n_s_per_m2=1500,3000,5000 backend.net.stiffness_n_per_m=1500,2000,3000 \
     hydra.sweep.dir=$OUT
+python -m harness -m controller=sqp thrower=mechanical,hand_lob backend=sim_shifted controller.latency_mode=paper \
+    controller.command_lead_s=0.04 progress=false loop.latency_mode=modelled trials=$N seed=101 \
+    backend.net.stiffness_n_per_m=1500,2000,2500,3000 hydra.sweep.dir=${OUT}_lead40
