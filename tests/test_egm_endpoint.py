@@ -21,7 +21,7 @@ ROBOT = load_robot()
 LIMITS = SafetyLimits.from_robot(ROBOT, SafetyConfig())
 PERIOD = 0.004
 # a real-time loopback test on a shared 2-core machine: a stalled thread is the machine, not the code
-pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
+pytestmark = [pytest.mark.realtime, pytest.mark.flaky(reruns=2, reruns_delay=1)]
 
 
 @pytest.fixture()

@@ -45,6 +45,7 @@ def _frames(sock: socket.socket, seconds: float) -> list:
 
 
 # a real-time loopback test on a shared 2-core machine: a stalled emulator process is the machine
+@pytest.mark.realtime
 @pytest.mark.flaky(reruns=2, reruns_delay=1)
 def test_tracker_frames_see_the_ball_at_their_exposure_stamp():
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

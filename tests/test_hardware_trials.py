@@ -32,7 +32,7 @@ from hardware.netcheck import HardwareConfigError
 # Real-time loopback trials on a non-real-time, shared 2-core machine: a scheduling stall of the
 # harness's EGM thread (an egm_late / feedback-lost fault the test did not inject) is the machine,
 # not the code; such a test is re-run (at most twice) before it counts as failed.
-pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=1)
+pytestmark = [pytest.mark.realtime, pytest.mark.flaky(reruns=2, reruns_delay=1)]
 
 ROBOT = load_robot()
 LEDGER = make_ledger(ThrowerConfig(), 0, 12, ROBOT.workspace())
