@@ -246,6 +246,12 @@ class EmulatorConfig(_Validated):
     feedback_latency_s: float = 0.0
     release_jitter_m_s: float = 0.0  # std of the emulated thrower's scatter on each velocity axis
     seed: int = 0  # emulator randomness (noise, dropouts, scatter), folded with the trial
+    # the head's rigid frame (the URDF's lacrosse_frame boxes, sim's frame): a ball that strikes
+    # it is deflected (normal speed x restitution, Coulomb friction on the tangential part) before
+    # the kinematic pocket can take it; false: the frameless pocket of sessions 3-5
+    frame_contact: bool = True
+    frame_restitution: float = 0.7  # as sim's backend.net.frame_restitution
+    frame_friction: float = 0.5  # as sim's backend.net.frame_friction
 
     def validate(self) -> None:
         _check_range("emulator.dead_time_s", self.dead_time_s, 0.0, 0.5)
@@ -266,6 +272,10 @@ class EmulatorConfig(_Validated):
         _check_range("emulator.feedback_latency_s", self.feedback_latency_s, 0.0, 0.1)
         _check_range("emulator.release_jitter_m_s", self.release_jitter_m_s, 0.0, 5.0)
         _check_range("emulator.seed", self.seed, 0, 2**32 - 1, integral=True)
+        if not isinstance(self.frame_contact, bool):
+            raise ValueError(f"backend.emulator.frame_contact must be a bool, got {self.frame_contact!r}")
+        _check_range("emulator.frame_restitution", self.frame_restitution, 0.0, 1.0)
+        _check_range("emulator.frame_friction", self.frame_friction, 0.0, 2.0)
 
 
 @dataclass(frozen=True)

@@ -65,20 +65,18 @@ Contacts (for the failure taxonomy, :mod:`harness.metrics`)
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
 
 import pybullet as p
-import yaml
 from numba import njit
 
 from harness.ball import GRAVITY
+# the head's geometry, shared with the emulated cell (re-exported here for sim's modules)
+from harness.pocket_geometry import FRAME_BOXES, PocketGeometry, load_pocket_geometry  # noqa: F401
 from harness.validation import require_choice, require_ranges
 from sim.compiled import pymax, pymin
 
 NET_MODELS = ("rigid", "mesh")
-FRAME_BOXES = ("scoop", "throat", "sidewall_left", "sidewall_right")  # collision names in the URDF
 GATE_M = 0.45  # m, ball-to-head distance under which the pocket is evaluated every physics step
 GRAVITY_XYZ = tuple(float(g) for g in GRAVITY)  # the world PyBullet is given (sim/backend.py)
 SOLID_SPHERE_INERTIA = 0.4  # I = 0.4 m r^2 (PyBullet's sphere; a lacrosse ball is solid rubber)
@@ -124,56 +122,6 @@ class NetConfig:
             "substep_hz": (600.0, 100_000.0),
         }
         require_ranges("backend.net", self, ranges)
-
-
-@dataclass(frozen=True)
-class PocketGeometry:
-    """The pocket opening and the mesh's rest shape, head frame, m (see the module docstring)."""
-
-    x_min: float
-    x_max: float
-    z_min: float
-    z_max: float
-    tie_depth_m: float  # y of the frame's lower edge, where the mesh is tied
-    depth_m: float  # y of the rest shape's lowest point (the opening's centre)
-    frame_link: str  # the URDF link holding the frame boxes
-
-    def __post_init__(self) -> None:
-        if not (self.x_min < self.x_max and self.z_min < self.z_max):
-            raise ValueError(f"pocket opening is empty: x [{self.x_min}, {self.x_max}], z [{self.z_min}, {self.z_max}]")
-        if not (0.0 <= self.tie_depth_m < self.depth_m <= 0.2):
-            raise ValueError(
-                f"pocket_mesh.depth_m must be in ({self.tie_depth_m}, 0.2] m (deeper than the frame's "
-                f"lower edge at {self.tie_depth_m} m), got {self.depth_m}"
-            )
-
-
-def load_pocket_geometry(urdf_path: Path | str, yaml_path: Path | str) -> PocketGeometry:
-    """Opening and tie line from the frame link's collision boxes (inner faces of the scoop,
-    throat and sidewalls; their lower edge), depth from ``robot.yaml`` ``pocket_mesh``."""
-    with open(yaml_path) as f:
-        spec = yaml.safe_load(f)["pocket_mesh"]
-    frame_link = str(spec["frame_link"])
-    root = ET.parse(urdf_path).getroot()
-    link = next((ln for ln in root.iter("link") if ln.get("name") == frame_link), None)
-    if link is None:
-        raise ValueError(f"{urdf_path}: no link {frame_link!r} (robot.yaml pocket_mesh.frame_link)")
-    boxes = {}
-    for col in link.iter("collision"):
-        name = col.get("name")
-        if name in FRAME_BOXES:
-            xyz = [float(v) for v in col.find("origin").get("xyz").split()]
-            size = [float(v) for v in col.find("geometry/box").get("size").split()]
-            boxes[name] = ([c - s / 2 for c, s in zip(xyz, size)], [c + s / 2 for c, s in zip(xyz, size)])
-    missing = set(FRAME_BOXES) - set(boxes)
-    if missing:
-        raise ValueError(f"{urdf_path}: link {frame_link!r} lacks collision boxes {sorted(missing)}")
-    return PocketGeometry(
-        x_min=boxes["throat"][1][0], x_max=boxes["scoop"][0][0],
-        z_min=boxes["sidewall_right"][1][2], z_max=boxes["sidewall_left"][0][2],
-        tie_depth_m=min(b[1][1] for b in boxes.values()),
-        depth_m=float(spec["depth_m"]), frame_link=frame_link,
-    )
 
 
 # ------------------------------------------------------------------------------------------

@@ -97,6 +97,8 @@ class EmulatedCell:
             "latency_s": cfg.tracker_latency_s, "noise_m": cfg.tracker_noise_m, "dropout": cfg.tracker_dropout,
             "seed": cfg.seed, "ball": dataclasses.asdict(ball),
             "model": cfg.tracker_model, "stereo": dataclasses.asdict(cfg.stereo),
+            "frame_contact": cfg.frame_contact, "frame_restitution": cfg.frame_restitution,
+            "frame_friction": cfg.frame_friction,
             "bus_addrs": [["127.0.0.1", self.sensor.ports["bus"]]],
         }, max_s))
         self.egm_cfg = {

@@ -2,7 +2,13 @@
 
 The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`,
 the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (extrapolated
-along their velocity from the newest bus sample) at the end of each step. Capture is kinematic:
+along their velocity from the newest bus sample) at the end of each step. The head's rigid frame
+is sim's (:func:`harness.pocket_geometry.load_frame_boxes`: the URDF's ``lacrosse_frame``
+boxes): a ball overlapping a box at the end of a step is pushed out along the contact normal
+and its velocity relative to the frame's material point there (the head's motion over the
+step) is reflected, the normal part times ``frame_restitution``, the tangential part slowed by
+Coulomb friction (``frame_friction``, at most to a stop; spin left alone), so a ball that
+strikes the rim is deflected, as sim's PyBullet frame deflects it. Capture is kinematic:
 once the ball centre is in the pocket's volume (``robot.pocket_volume``, the geometry of sim's
 in-pocket flag) it rides with the head, settling to the volume's centre in ~50 ms. The thrower's
 ``arm`` (a new throw being set up) clears the ball of the previous throw, as the operator takes
@@ -33,23 +39,50 @@ import time
 import numpy as np
 
 from harness.ball import STREAM_BALL_AERO, AeroVariation, BallParams, draw_trial_ball, rk4_step
+from harness.pocket_geometry import FrameBox, load_frame_boxes, sphere_box_contact
 from harness.robot import load_robot
 from harness.throws import trial_rng
 
-from hardware.config import StereoRigConfig
+from hardware.config import EmulatorConfig, StereoRigConfig
 from hardware.emulate import bus
 from hardware.emulate.occlusion import RobotOcclusion
 from hardware.emulate.stereo import StereoRig, draw_frame, perception_stream
 from hardware.tracker.datagram import FLAG_BALL, FLAG_OCCLUDED, FLAG_RELEASE, TrackerDatagram, pack
 
 WORLD_DT_S = 0.002
+FRAME_PASSES = 3  # contact passes per step: a ball in a corner touches two boxes
+_DEFAULTS = EmulatorConfig()  # backend.emulator's defaults, for a world started without them
+
+
+def frame_rebound(v_rel: np.ndarray, normal: np.ndarray, restitution: float, friction: float) -> np.ndarray:
+    """The ball's velocity (3,) m/s relative to the frame after an impact on a surface with unit
+    ``normal`` (toward the ball): an approaching normal part reversed times ``restitution``, the
+    tangential part reduced by the Coulomb impulse ``friction`` x the normal one, at most to zero;
+    a separating ball is returned as it is."""
+    vn = float(v_rel @ normal)
+    if vn >= 0.0:
+        return v_rel
+    tangential = v_rel - vn * normal
+    speed_t = float(np.linalg.norm(tangential))
+    keep = max(0.0, 1.0 - friction * (1.0 + restitution) * -vn / speed_t) if speed_t > 0.0 else 0.0
+    return keep * tangential - restitution * vn * normal
 
 
 class World:
-    """Ball state in world coordinates at time ``t`` (pure stepping; times in s on CLOCK_MONOTONIC)."""
+    """Ball state in world coordinates at time ``t`` (pure stepping; times in s on CLOCK_MONOTONIC).
 
-    def __init__(self, ball: BallParams, t: float = 0.0):
+    ``frame_contact``: the head's rigid frame deflects the ball (module docstring) with
+    ``frame_restitution`` / ``frame_friction``; off, the frameless pocket of earlier sessions."""
+
+    def __init__(self, ball: BallParams, t: float = 0.0, frame_contact: bool = _DEFAULTS.frame_contact,
+                 frame_restitution: float = _DEFAULTS.frame_restitution,
+                 frame_friction: float = _DEFAULTS.frame_friction):
         self.robot = load_robot()
+        self.frame: tuple[FrameBox, ...] = (load_frame_boxes(self.robot.urdf_path, self.robot.yaml_path)
+                                            if frame_contact else ())
+        self.frame_restitution, self.frame_friction = float(frame_restitution), float(frame_friction)
+        self.frame_hits = 0  # steps of this throw that ended with the ball on the frame
+        self._head_before: tuple[np.ndarray, np.ndarray] | None = None  # the head at the last step's end
         self.t = t
         self.nominal_ball = ball
         self.ball = ball  # this throw's ball (see release)
@@ -69,6 +102,7 @@ class World:
             self.nominal_ball, trial_rng(*ledger_row, STREAM_BALL_AERO))
         self.p, self.v, self.spin = np.asarray(p, float), np.asarray(v, float), np.asarray(spin, float)
         self.flying, self.caught_local, self.release_t, self.t = True, None, t, t
+        self.frame_hits = 0
 
     def clear(self) -> None:
         """No ball (a caught one taken out of the pocket before the next throw)."""
@@ -88,6 +122,8 @@ class World:
     def step(self, dt: float, head_pos: np.ndarray | None, head_rot: np.ndarray | None) -> None:
         """Advance from ``t`` to ``t + dt``; ``head_pos`` (3,), ``head_rot`` (3, 3): the head at ``t + dt``."""
         self.t += dt
+        head_before = self._head_before
+        self._head_before = None if head_pos is None else (np.asarray(head_pos, float), np.asarray(head_rot, float))
         if not self.flying:
             return
         if self.caught_local is not None and head_pos is not None:
@@ -104,8 +140,34 @@ class World:
             self.v = np.zeros(3)
             self.flying = False  # lies on the floor
             return
+        if head_pos is not None and self.frame:
+            self._strike_frame(head_pos, head_rot, head_before, dt)
         if head_pos is not None and self.robot.in_pocket(self.p, head_pos, head_rot):
             self.caught_local = head_rot.T @ (self.p - head_pos)
+
+    def _strike_frame(self, head_pos: np.ndarray, head_rot: np.ndarray,
+                      head_before: tuple[np.ndarray, np.ndarray] | None, dt: float) -> None:
+        """Resolve the ball's overlap with the frame boxes at the end of a step (class docstring):
+        the velocity of the frame's point of contact is its motion since the previous step's
+        head pose (zero without one)."""
+        local = head_rot.T @ (self.p - head_pos)
+        hit = False
+        for _ in range(FRAME_PASSES):
+            contacts = [c for c in (sphere_box_contact(local, self.ball.radius_m, b) for b in self.frame) if c is not None]
+            if not contacts:
+                break
+            hit = True
+            for c in contacts:
+                if head_before is None:
+                    v_point = np.zeros(3)
+                else:
+                    v_point = (head_pos + head_rot @ c.point - head_before[0] - head_before[1] @ c.point) / dt
+                normal = head_rot @ c.normal
+                self.v = v_point + frame_rebound(self.v - v_point, normal, self.frame_restitution, self.frame_friction)
+                local = local + c.penetration_m * c.normal
+        if hit:
+            self.frame_hits += 1
+            self.p = head_pos + head_rot @ local
 
 
 def ball_from_json(fields: dict) -> BallParams:
@@ -192,7 +254,8 @@ class StereoTracker:
 
 def main(cfg: dict) -> None:
     life = bus.Lifetime(cfg.get("max_s", 600.0), cfg.get("parent_pid"))
-    world = World(ball_from_json(cfg.get("ball", {})), t=time.monotonic())
+    frame = {k: cfg[k] for k in ("frame_contact", "frame_restitution", "frame_friction") if k in cfg}
+    world = World(ball_from_json(cfg.get("ball", {})), t=time.monotonic(), **frame)
     rng = np.random.default_rng(cfg.get("seed", 0))
     stereo = StereoTracker(world.robot, cfg) if cfg.get("model", "isotropic") == "stereo" else None
     rate, latency = float(cfg["rate_hz"]), float(cfg["latency_s"])
