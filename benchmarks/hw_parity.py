@@ -27,9 +27,12 @@ sim's stereo rig on sim's perception stream of each throw (``--tracker stereo``:
 numbers, hardware/emulate/stereo.py), set to sim's composed ``backend.perception``, and the EGM
 feedback carries sim's joint-sensor latency (``--feedback-latency sim``). Both sides detect the
 catch with their proximity sensor (``loop.catch_source=proximity``) and save trajectories.
-What stays different is listed in docs/hardware.md (the pocket above all: the emulator's is
-kinematic, sim's the compliant mesh; the fair comparison is therefore the emulator's catch
-against sim's *entered the pocket*, with the mesh's bounce-outs and drops reported apart).
+Both heads have sim's rigid frame (the URDF's ``lacrosse_frame`` boxes, sim's
+``net.frame_restitution`` / ``frame_friction``), so a ball that strikes the rim is deflected
+on both. What stays different is listed in docs/hardware.md (the pocket above all: the
+emulator's is kinematic, sim's the compliant mesh; the fair comparison is therefore the
+emulator's catch against sim's *entered the pocket*, with the mesh's bounce-outs and drops
+reported apart).
 
 Each job is ``<out>/<backend>/<controller>/dead<ms>/`` with the job override
 ``parity.dead_time_s`` (the one label both backends share, so ``python -m reports`` puts the
@@ -122,13 +125,18 @@ def job_overrides(backend: str, dead_time_s: float, sim_backend: dict, noise_fre
         phase = ["backend.perception.random_phase=true"] if backend == "sim_phase" else []
         return ["backend=sim", f"backend.actuator.dead_time_s={dead_time_s}", *phase,
                 *(NOISE_FREE["sim"] if noise_free else [])]
-    actuator, sensor = sim_backend["actuator"], sim_backend["joint_sensor"]
+    actuator, sensor, net = sim_backend["actuator"], sim_backend["joint_sensor"], sim_backend["net"]
     latency = sensor["latency_s"] if feedback_latency == "sim" and sensor["model"] == "encoder" else 0.0
+    if net["model"] != "mesh":
+        raise ValueError("the emulated head is sim's frame around a pocket: sim's backend.net.model must be mesh")
     return ["backend=hardware", "backend.emulated=true", f"backend.emulator.dead_time_s={dead_time_s}",
             f"backend.emulator.bandwidth_hz={actuator['bandwidth_hz']}", "backend.emulator.damping=1.0",
             f"backend.emulator.jerk_limit_scale={actuator['jerk_limit_scale']}",
             f"backend.emulator.acceleration_limit_scale={actuator['acceleration_limit_scale']}",
             f"backend.emulator.feedback_latency_s={latency}",
+            # the head's rigid frame as sim's: the same URDF boxes, sim's frame material
+            f"backend.emulator.frame_restitution={net['frame_restitution']}",
+            f"backend.emulator.frame_friction={net['frame_friction']}",
             *(stereo_tracker_overrides(sim_backend["perception"]) if tracker == "stereo" else []),
             "backend.home_speed_scale=0.5",  # homing between trials only; the trial is unchanged
             *(NOISE_FREE[tracker] if noise_free else [])]

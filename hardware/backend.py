@@ -38,6 +38,7 @@ from hardware.rws import RwsError, RwsSession
 from hardware.safety import LinkState, SafetyLimits, SafetySupervisor, wait_until
 from hardware.sensor.catch_sensor import CatchSensor
 from hardware.thrower.trigger import InterlockError, ThrowerError, ThrowerTrigger
+from hardware.track import track_at_head
 from hardware.tracker.client import TrackerClient
 
 CONFIRM_WORD = "MOVE"
@@ -99,6 +100,8 @@ class CellBackend:
         self._diag: dict = {}
         self._egm_at_reset: dict = {}
         self._opened = False
+        self._ticks: list[tuple[float, np.ndarray]] = []  # (trial time, measured q) per observation
+        self._sensor_saw_ball = False
 
     # -- opening ------------------------------------------------------------------------------
     def open_sockets(self) -> None:
@@ -142,6 +145,7 @@ class CellBackend:
             raise CellStopped(f"backend.on_fault=stop: the previous trial ended with fault {self._last_trial_fault!r}")
         self._throw = throw
         self._fault = None
+        self._ticks, self._sensor_saw_ball = [], False
         self.endpoint.new_trial()
         self.tracker.new_trial()
         self.sensor.new_trial()
@@ -206,6 +210,7 @@ class CellBackend:
             "fault": self._fault,
             "thrower_ack_s": self.thrower.last_ack_s,
             "diagnostics_at_s": (now - t0) * 1e-9,
+            "track": self._track_at_head(),
         })
         if self.cell is not None and self._throw is not None:
             # the emulated world's ball of this throw (hardware.emulate.world draws the same), as
@@ -224,6 +229,16 @@ class CellBackend:
         else:
             self._last_trial_fault = None
         return d
+
+    def _track_at_head(self) -> dict | None:
+        """The rim-hit evidence of the tracker's track (:mod:`hardware.track`), for the record."""
+        if not self._ticks:
+            return None
+        poses = [self.robot.fk(q) for _, q in self._ticks]
+        det = self.tracker.detections
+        return track_at_head(np.array([t for t, _ in det]), np.array([p for _, p in det]).reshape(-1, 3),
+                             np.array([t for t, _ in self._ticks]), np.array([p for p, _ in poses]),
+                             np.array([r[:, 1] for _, r in poses]), self._sensor_saw_ball).as_record()
 
     def close(self) -> None:
         try:
@@ -361,6 +376,9 @@ class CellBackend:
             self.endpoint.stop()
         t0 = self.clock.t0_ns
         q = fb.q if fb is not None else self.robot.home.copy()
+        if fb is not None:
+            self._ticks.append((t, q))
+        self._sensor_saw_ball |= bool(proximity)
         return Observation(
             t=t, q=q, qd=fb.qd if fb is not None else np.zeros(N_JOINTS),
             joint_stamp=(fb.stamp_ns - t0) * 1e-9 if fb is not None else -math.inf,

@@ -1,6 +1,7 @@
 """benchmarks/hw_parity.py tells the emulator sim's composed perception and joint-sensor latency:
 the hardware job's composed config carries sim's rig, frame rate, latency, dropouts and outliers
-(common random numbers need them equal), and what the emulator cannot mirror is refused."""
+(common random numbers need them equal) and sim's frame material, and what the emulator cannot
+mirror is refused."""
 
 from __future__ import annotations
 
@@ -40,6 +41,8 @@ def test_the_emulated_tracker_gets_sims_rig(parity):
         assert hw.stereo[key] == perception[key], key
     assert hw.stereo.rig_x == -1.3
     assert hw.feedback_latency_s == sim["joint_sensor"]["latency_s"] == 0.005
+    assert hw.frame_contact and (hw.frame_restitution, hw.frame_friction) == (
+        sim["net"]["frame_restitution"], sim["net"]["frame_friction"])
     iso = compose(config_name="config", overrides=parity.job_overrides(
         "hardware", 0.0, sim, tracker="isotropic", feedback_latency="0")).backend.emulator
     assert iso.tracker_model == "isotropic" and iso.feedback_latency_s == 0.0
@@ -51,3 +54,5 @@ def test_what_the_emulator_cannot_mirror_is_refused(parity):
         changed = {**sim, "perception": {**sim["perception"], key: value}}
         with pytest.raises(ValueError, match="perception"):
             parity.job_overrides("hardware", 0.0, changed)
+    with pytest.raises(ValueError, match="backend.net.model"):
+        parity.job_overrides("hardware", 0.0, {**sim, "net": {**sim["net"], "model": "rigid"}})

@@ -71,6 +71,7 @@ class TrackerClient:
         self._filter.reset()
         self._estimate: BallEstimate | None = None
         self._n_detections = 0
+        self.detections: list[tuple[float, np.ndarray]] = []  # (trial time s, position (3,) m) fused
         self._held: list[tuple[TrackerDatagram, int]] = []  # (datagram, exposure ns) before start_at
         self._arrived: list[tuple[TrackerDatagram, int]] = []  # received, published after the last poll's cut
         self.last_datagram_ns: int | None = None
@@ -167,6 +168,7 @@ class TrackerClient:
         c = self.counters
         stamp = (exposure_ns - self._t0_ns) * 1e-9
         self._n_detections += 1
+        self.detections.append((stamp, d.position.copy()))
         if self.cfg.fuse == "filter":
             self._filter.update(Measurement(stamp=stamp, z=d.position, R=d.covariance[:3, :3]))
             c["fused"] = self._filter.n_fused_total
