@@ -257,6 +257,34 @@ def occluded_median(extras) -> float | None:
     return float(np.median(counts)) if counts else None
 
 
+def rim_hits(trials) -> dict:
+    """Per "<controller>/<condition>": sim's rim hits (its contact flags) beside hardware's, which
+    a real cell tells from its tracker (``extra.track.struck_head``, hardware/track.py: the
+    track turned back out of the mouth at the head with the catch sensor silent), paired by
+    throw: how many both call a rim hit, sim only, hardware only, and the hardware throws whose
+    track could not tell (hidden at the head)."""
+    def struck(e):
+        e = json.loads(e) if isinstance(e, str) else (e or {})
+        return (e.get("track") or {}).get("struck_head")
+
+    out = {}
+    for (ctrl, cond), g in trials.groupby(["controller", "condition"]):
+        sim = g[g["backend"] != "hardware"].set_index("trial")
+        hw = g[g["backend"] == "hardware"].set_index("trial")
+        if sim.empty or hw.empty:
+            continue
+        both = sim.index.intersection(hw.index)
+        sim_rim = {t for t in both if sim.at[t, "outcome"] == "rim_hit"}
+        flags = {t: struck(hw.at[t, "extra"]) for t in both}
+        hw_rim = {t for t, f in flags.items() if f is True and not hw.at[t, "caught"]}
+        out[f"{ctrl}/{cond}"] = {"n": len(both), "sim_rim_hits": len(sim_rim), "hw_rim_hits": len(hw_rim),
+                                 "both": len(sim_rim & hw_rim), "sim_only": len(sim_rim - hw_rim),
+                                 "hw_only": len(hw_rim - sim_rim),
+                                 "hw_undecided": sum(1 for t, f in flags.items() if f is None and not hw.at[t, "caught"]),
+                                 "hw_outcomes": hw["outcome"].value_counts().to_dict()}
+    return out
+
+
 def analyse(out: Path, args) -> dict:
     from reports.load import load_dirs
     from reports.tables import parity_table
@@ -290,6 +318,7 @@ def analyse(out: Path, args) -> dict:
         "jobs": [json.loads(line) for line in (out / RUN_LOG).read_text().splitlines()] if (out / RUN_LOG).is_file() else [],
         "problems": data.problems,
     }
+    result["rim_hits"] = rim_hits(trials)
     # what the hardware half ran with (tracker model, feedback latency, diagnostics' overrides)
     result["hardware_overrides"] = next((j.get("overrides") for j in result["jobs"] if j["job"].startswith("hardware/")), None)
     result["head_offset_hw_minus_sim"] = head_gaps_between(out, out / "sim", out / "hardware")
