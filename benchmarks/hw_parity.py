@@ -257,6 +257,97 @@ def occluded_median(extras) -> float | None:
     return float(np.median(counts)) if counts else None
 
 
+REPLAY_FROM_M = 0.3  # frame_replay starts each throw from sim's ball this far from the head
+REPLAY_S = 0.15  # ... and follows it this long
+
+
+def frame_replay(sim_root: Path, trials) -> dict:
+    """The emulated world's frame on sim's own motion, which no wall clock disturbs: per sim
+    trial, :class:`hardware.emulate.world.World` restarted from sim's true ball at the last
+    tick before it came within ``REPLAY_FROM_M`` of the head (the throw's ball from its ledger
+    row, its release spin), the head at sim's true pose (75 Hz ticks interpolated: position
+    linearly, rotation by slerp) for ``REPLAY_S``. Per "<controller>/dead<ms>ms", paired by
+    throw: did the ball touch the frame before (or in the tick of) its entry into the pocket
+    volume (sim: its contact flags; emulator: ``frame_hits`` before the capture) and did its
+    centre enter the volume (sim: its in-pocket flag, any tick; emulator: the kinematic
+    capture; and the frameless world's capture, the emulator of sessions 3-5), with the throws
+    where they disagree."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    from harness.ball import BallParams
+    from harness.records import load_trace
+
+    from hardware.emulate.world import WORLD_DT_S, World
+
+    worlds = (World(BallParams()), World(BallParams(), frame_contact=False))  # sim's frame; frameless
+    seed, thrower = int(trials["seed"].iloc[0]), str(trials["thrower"].iloc[0])
+    spin = {(r.controller, int(r.trial)): np.array([r.spin_x, r.spin_y, r.spin_z]) for r in trials.itertuples()}
+    result = {}
+    for job in sorted(sim_root.glob("*/dead*ms")):
+        ctrl = job.parent.name
+        rows = []
+        for path in sorted((job / "_trajectories").glob("*.npz")):
+            tr, trial = load_trace(path), int(path.stem)
+            dist = np.linalg.norm(tr.ball_pos - tr.head_pos, axis=1)
+            near = np.flatnonzero(dist < REPLAY_FROM_M)
+            if not near.size or near[0] == 0:
+                continue
+            k0 = int(near[0]) - 1
+            slerp = Slerp(tr.t, Rotation.from_matrix(tr.head_rot))
+            for world in worlds:
+                world.release(float(tr.t[k0]), tr.ball_pos[k0], tr.ball_vel[k0],
+                              spin.get((ctrl, trial), np.zeros(3)), (seed, thrower, trial))
+                t = float(tr.t[k0])
+                while t + WORLD_DT_S <= min(float(tr.t[-1]), float(tr.t[k0]) + REPLAY_S) and world.flying:
+                    t += WORLD_DT_S
+                    hp = np.array([np.interp(t, tr.t, tr.head_pos[:, j]) for j in range(3)])
+                    world.step(WORLD_DT_S, hp, slerp([t]).as_matrix()[0])
+                    if world.caught_local is not None:
+                        break
+            world = worlds[0]
+            touched = np.flatnonzero(np.asarray(tr.touched_frame, dtype=bool)[k0 + 1:])
+            entered = np.flatnonzero(np.asarray(tr.in_pocket, dtype=bool)[k0 + 1:])
+            frame_first = touched.size > 0 and (entered.size == 0 or touched[0] <= entered[0])
+            rows.append((trial, bool(frame_first), world.frame_hits > 0, bool(entered.size),
+                         world.caught_local is not None, worlds[1].caught_local is not None))
+        if rows:
+            r = np.array([x[1:] for x in rows], dtype=bool)
+            trial_ids = [x[0] for x in rows]
+            result[f"{ctrl}/{job.name}"] = {
+                "n": len(rows), "sim_frame": int(r[:, 0].sum()), "emu_frame": int(r[:, 1].sum()),
+                "frame_agree": int((r[:, 0] == r[:, 1]).sum()),
+                "sim_entered_volume": int(r[:, 2].sum()), "emu_entered_volume": int(r[:, 3].sum()),
+                "entered_agree": int((r[:, 2] == r[:, 3]).sum()),
+                "frameless_entered_volume": int(r[:, 4].sum()),  # the emulator of sessions 3-5
+                "sim_entered_trials": [trial_ids[i] for i in range(len(rows)) if r[i, 2]],
+                "disagree": {str(trial_ids[i]): {"sim_frame": bool(r[i, 0]), "emu_frame": bool(r[i, 1]),
+                                                  "sim_entered": bool(r[i, 2]), "emu_entered": bool(r[i, 3])}
+                             for i in range(len(rows)) if (r[i, 0] != r[i, 1]) or (r[i, 2] != r[i, 3])}}
+    return result
+
+
+def volume_parity(trials, replay: dict) -> dict:
+    """Like for like: hardware's catch (its kinematic pocket keeps every ball whose centre enters
+    the pocket volume) against sim's ball centre entering that volume at any tick (whatever the
+    mesh did then), per "<controller>/dead<ms>ms", paired by throw: the counts with
+    Clopper-Pearson 95 % intervals and the exact McNemar p."""
+    from harness.stats import clopper_pearson, mcnemar_exact
+
+    out = {}
+    for (ctrl, dead), g in trials[trials["backend"] == "hardware"].groupby(
+            ["controller", trials["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0]]):
+        key = f"{ctrl}/dead{round(float(dead) * 1000):d}ms"
+        if key not in replay:
+            continue
+        hw = set(g.loc[g["caught"], "trial"].astype(int))
+        sim = set(replay[key]["sim_entered_trials"])
+        n = len(g)
+        out[key] = {"n": n, "sim_entered_volume": len(sim), "sim_ci": clopper_pearson(len(sim), n),
+                    "hw_caught": len(hw), "hw_ci": clopper_pearson(len(hw), n), "sim_only": sorted(sim - hw),
+                    "hw_only": sorted(hw - sim), "p_value": mcnemar_exact(len(sim - hw), len(hw - sim))}
+    return out
+
+
 def rim_hits(trials) -> dict:
     """Per "<controller>/<condition>": sim's rim hits (its contact flags) beside hardware's, which
     a real cell tells from its tracker (``extra.track.struck_head``, hardware/track.py: the
@@ -319,6 +410,8 @@ def analyse(out: Path, args) -> dict:
         "problems": data.problems,
     }
     result["rim_hits"] = rim_hits(trials)
+    result["frame_replay"] = frame_replay(out / "sim", trials)
+    result["volume_parity"] = volume_parity(trials, result["frame_replay"])
     # what the hardware half ran with (tracker model, feedback latency, diagnostics' overrides)
     result["hardware_overrides"] = next((j.get("overrides") for j in result["jobs"] if j["job"].startswith("hardware/")), None)
     result["head_offset_hw_minus_sim"] = head_gaps_between(out, out / "sim", out / "hardware")

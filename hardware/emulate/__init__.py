@@ -5,7 +5,8 @@
   speed reference, and ``CommTimeout``: no ``EgmSensor`` for that long -> the robot stops and
   reports MCI_STOPPED until the stream returns (what a RAPID loop around EGMRunJoint does).
 * ``tracker`` -- the ball world and the stereo tracker: the released ball flies by
-  :func:`harness.ball.rk4_step` (drag, Magnus), is caught kinematically once its centre enters
+  :func:`harness.ball.rk4_step` (drag, Magnus), is deflected by the head's rigid frame (sim's
+  URDF boxes, :mod:`harness.pocket_geometry`), is caught kinematically once its centre enters
   the pocket's sensor volume (an idealised pocket: it then settles to the pocket's
   centre and rides in the head), lies still on the
   floor, and is published as tracker datagrams with noise, dropouts and latency.
