@@ -279,7 +279,7 @@ def frame_replay(sim_root: Path, trials) -> dict:
 
     from hardware.emulate.world import WORLD_DT_S, World
 
-    worlds = (World(BallParams()), World(BallParams(), frame_contact=False))  # sim's frame; frameless
+    framed, frameless = World(BallParams()), World(BallParams(), frame_contact=False)
     seed, thrower = int(trials["seed"].iloc[0]), str(trials["thrower"].iloc[0])
     spin = {(r.controller, int(r.trial)): np.array([r.spin_x, r.spin_y, r.spin_z]) for r in trials.itertuples()}
     result = {}
@@ -294,7 +294,7 @@ def frame_replay(sim_root: Path, trials) -> dict:
                 continue
             k0 = int(near[0]) - 1
             slerp = Slerp(tr.t, Rotation.from_matrix(tr.head_rot))
-            for world in worlds:
+            for world in (framed, frameless):
                 world.release(float(tr.t[k0]), tr.ball_pos[k0], tr.ball_vel[k0],
                               spin.get((ctrl, trial), np.zeros(3)), (seed, thrower, trial))
                 t = float(tr.t[k0])
@@ -304,12 +304,11 @@ def frame_replay(sim_root: Path, trials) -> dict:
                     world.step(WORLD_DT_S, hp, slerp([t]).as_matrix()[0])
                     if world.caught_local is not None:
                         break
-            world = worlds[0]
             touched = np.flatnonzero(np.asarray(tr.touched_frame, dtype=bool)[k0 + 1:])
             entered = np.flatnonzero(np.asarray(tr.in_pocket, dtype=bool)[k0 + 1:])
             frame_first = touched.size > 0 and (entered.size == 0 or touched[0] <= entered[0])
-            rows.append((trial, bool(frame_first), world.frame_hits > 0, bool(entered.size),
-                         world.caught_local is not None, worlds[1].caught_local is not None))
+            rows.append((trial, bool(frame_first), framed.frame_hits > 0, bool(entered.size),
+                         framed.caught_local is not None, frameless.caught_local is not None))
         if rows:
             r = np.array([x[1:] for x in rows], dtype=bool)
             trial_ids = [x[0] for x in rows]
