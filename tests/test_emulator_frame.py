@@ -81,3 +81,14 @@ def test_frame_rebound():
     np.testing.assert_allclose(frame_rebound(np.array([0.5, 1.0, 0.0]), n, 0.7, 0.5), [0.0, -0.7, 0.0])  # stops
     v = np.array([1.0, -2.0, 0.0])  # leaving the surface: untouched
     np.testing.assert_array_equal(frame_rebound(v, n, 0.7, 0.5), v)
+
+
+def test_bad_frame_config_is_refused_with_its_name():
+    from hardware.config import EmulatorConfig
+
+    with pytest.raises(ValueError, match=r"backend\.emulator\.frame_restitution must be in \[0, 1\]"):
+        EmulatorConfig(frame_restitution=1.5)
+    with pytest.raises(ValueError, match=r"backend\.emulator\.frame_friction must be in \[0, 2\]"):
+        EmulatorConfig(frame_friction=-0.1)
+    with pytest.raises(ValueError, match=r"backend\.emulator\.frame_contact must be a bool"):
+        EmulatorConfig(frame_contact="yes")
