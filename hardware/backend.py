@@ -27,7 +27,7 @@ import numpy as np
 
 from harness.ball import STREAM_BALL_AERO, BallParams, draw_trial_ball
 from harness.clock import WallClock
-from harness.protocols import CONTROL_PERIOD_S, N_JOINTS, Observation, ThrowSpec
+from harness.protocols import CONTROL_PERIOD_S, N_JOINTS, ContactEvidence, Observation, ThrowSpec
 from harness.robot import load_robot
 from harness.throws import trial_rng
 
@@ -38,7 +38,7 @@ from hardware.rws import RwsError, RwsSession
 from hardware.safety import LinkState, SafetyLimits, SafetySupervisor, wait_until
 from hardware.sensor.catch_sensor import CatchSensor
 from hardware.thrower.trigger import InterlockError, ThrowerError, ThrowerTrigger
-from hardware.track import track_at_head
+from hardware.track import TrackAtHead, track_at_head
 from hardware.tracker.client import TrackerClient
 
 CONFIRM_WORD = "MOVE"
@@ -194,6 +194,7 @@ class CellBackend:
         egm = self.endpoint.snapshot()
         egm_delta = {k: egm[k] - self._egm_at_reset.get(k, 0) for k in egm}
         mon = self.endpoint.monitor
+        track = self._track_at_head()
         d = dict(self._diag)
         rel = self.tracker.release
         if rel is not None:
@@ -210,7 +211,7 @@ class CellBackend:
             "fault": self._fault,
             "thrower_ack_s": self.thrower.last_ack_s,
             "diagnostics_at_s": (now - t0) * 1e-9,
-            "track": self._track_at_head(),
+            "track": track.as_record() if track is not None else None,
         })
         if self.cell is not None and self._throw is not None:
             # the emulated world's ball of this throw (hardware.emulate.world draws the same), as
@@ -230,15 +231,23 @@ class CellBackend:
             self._last_trial_fault = None
         return d
 
-    def _track_at_head(self) -> dict | None:
-        """The rim-hit evidence of the tracker's track (:mod:`hardware.track`), for the record."""
+    def contact_evidence(self) -> ContactEvidence:
+        """A rim hit by the tracker's track (:mod:`hardware.track`): struck at its closest
+        approach to the head when the ball turned back out there, the catch sensor silent."""
+        track = self._track_at_head()
+        if track is None or track.struck_head is not True:
+            return ContactEvidence()
+        return ContactEvidence(frame_struck_s=track.closest_t_s)
+
+    def _track_at_head(self) -> TrackAtHead | None:
+        """The tracker's track at the head (:mod:`hardware.track`): the rim-hit evidence."""
         if not self._ticks:
             return None
         poses = [self.robot.fk(q) for _, q in self._ticks]
         det = self.tracker.detections
         return track_at_head(np.array([t for t, _ in det]), np.array([p for _, p in det]).reshape(-1, 3),
                              np.array([t for t, _ in self._ticks]), np.array([p for p, _ in poses]),
-                             np.array([r[:, 1] for _, r in poses]), self._sensor_saw_ball).as_record()
+                             np.array([r[:, 1] for _, r in poses]), self._sensor_saw_ball)
 
     def close(self) -> None:
         try:

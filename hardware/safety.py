@@ -39,7 +39,7 @@ from typing import Callable
 
 import numpy as np
 
-from harness.protocols import CONTROL_PERIOD_S, N_JOINTS, Command, Observation, ThrowSpec
+from harness.protocols import CONTROL_PERIOD_S, N_JOINTS, Command, ContactEvidence, Observation, ThrowSpec
 
 from hardware.config import SafetyConfig
 
@@ -325,6 +325,9 @@ class SafetySupervisor:
 
     def ground_truth(self):
         return self.inner.ground_truth()
+
+    def contact_evidence(self) -> ContactEvidence:
+        return self.inner.contact_evidence()
 
     def diagnostics(self) -> dict:
         d = dict(self.inner.diagnostics())

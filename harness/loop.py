@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harness.metrics import HOLD_S, hold_ticks, trial_metrics
+from harness.metrics import HOLD_S, hold_ticks, trial_metrics, with_contact_evidence
 from harness.protocols import (
     CONTROL_PERIOD_S,
     Backend,
@@ -280,8 +280,8 @@ def run_trial(
     extra: dict = {}
     if throw.reachable:
         episode = run_episode(controller, backend, throw, robot.fk, cfg)
-        trace = episode.trace
         extra = backend.diagnostics()
+        trace = with_contact_evidence(episode.trace, backend.contact_evidence())
         m = trial_metrics(trace, robot.q_min, robot.q_max, robot.qd_max, robot.qdd_max, cfg.catch_source)
         stats = controller.stats()
         outcome = m.outcome

@@ -14,8 +14,10 @@ Backends never judge success; everything here is computed from what a backend re
   held, then lost while cradling. Held: in the pocket and slower than ``SETTLED_MPS``
   relative to the head for ``SETTLED_TICKS`` consecutive ticks (a rebound turns around in the
   mesh within ~30 ms, so two ticks 13 ms apart never both see it slow); where the ball's
-  velocity is unknown (hardware), in the pocket continuously for ``HELD_S``. A trace without
-  contact flags (hardware, old traces) has no ``rim_hit``. ``fault`` (the backend reported
+  velocity is unknown (hardware), in the pocket continuously for ``HELD_S``. Hardware has no
+  per-tick contact truth: its ``touched_frame`` comes from the backend's
+  :class:`~harness.protocols.ContactEvidence` (:func:`with_contact_evidence`); a trace without
+  contact flags (old traces) has no ``rim_hit``. ``fault`` (the backend reported
   one) outranks all of these; the loop adds ``solver_fail``.
 * catch_side: the side of the arm's base on which the head is at the catch, i.e. the sign of the
   head's lateral offset from the rail carriage, ``head_y - q_rail`` (+ = robot's left); "" when
@@ -26,11 +28,11 @@ Backends never judge success; everything here is computed from what a backend re
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from harness.protocols import CONTROL_PERIOD_S, EpisodeTrace, Outcome
+from harness.protocols import CONTROL_PERIOD_S, ContactEvidence, EpisodeTrace, Outcome
 
 CLOSE_DISTANCE_M = 0.20  # the paper's "within 20 cm of the net"
 HOLD_S = 0.25  # the paper's proximity-sensor hold time
@@ -114,6 +116,21 @@ def first_index(flags: np.ndarray | None) -> int:
         return -1
     idx = np.flatnonzero(np.asarray(flags, dtype=bool))
     return int(idx[0]) if idx.size else -1
+
+
+def with_contact_evidence(trace: EpisodeTrace, evidence: ContactEvidence) -> EpisodeTrace:
+    """``trace`` with ``touched_frame`` set at the first tick at or after
+    ``evidence.frame_struck_s`` (a tick's flags cover the period up to it); unchanged when the
+    evidence has no strike or the strike is after the last tick."""
+    t_hit = evidence.frame_struck_s
+    if not np.isfinite(t_hit) or len(trace.t) == 0:
+        return trace
+    after = np.flatnonzero(np.asarray(trace.t) >= t_hit)
+    if after.size == 0:
+        return trace
+    frame = np.zeros(len(trace.t), dtype=bool) if trace.touched_frame is None else np.array(trace.touched_frame, dtype=bool)
+    frame[after[0]] = True
+    return replace(trace, touched_frame=frame)
 
 
 def failure_outcome(trace: EpisodeTrace, source: str = "truth") -> Outcome:

@@ -119,6 +119,20 @@ class GroundTruth:
 
 
 @dataclass(frozen=True)
+class ContactEvidence:
+    """How the ball met the head by a backend's own sensors, where it has no per-tick contact
+    truth (hardware: the tracker's track turning back out at the head, the catch sensor silent).
+
+    ``frame_struck_s``: trial time (s) the ball struck the rigid frame; nan when it did not or
+    the sensors cannot tell."""
+
+    frame_struck_s: float = float("nan")
+
+
+NO_CONTACT_EVIDENCE = ContactEvidence()
+
+
+@dataclass(frozen=True)
 class EpisodeTrace:
     """Per-tick (75 Hz) record of one trial, what metrics and rewards are computed from.
 
@@ -233,6 +247,11 @@ class Backend(Protocol):
 
     def diagnostics(self) -> dict:
         """JSON-serialisable per-trial facts (e.g. perception counters) for the record."""
+
+    def contact_evidence(self) -> ContactEvidence:
+        """After a trial: what the backend's sensors say about how the ball met the head, for a
+        world without per-tick contact truth (``NO_CONTACT_EVIDENCE`` where ``ground_truth``
+        has it, as in simulation)."""
 
     def close(self) -> None:
         """Disconnect."""

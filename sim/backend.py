@@ -53,7 +53,9 @@ from harness.protocols import (
     CONTROL_PERIOD_S,
     CONTROL_RATE_HZ,
     BallEstimate,
+    NO_CONTACT_EVIDENCE,
     Command,
+    ContactEvidence,
     GroundTruth,
     Observation,
     ThrowSpec,
@@ -380,6 +382,9 @@ class PyBulletBackend:
     # -- Backend protocol ----------------------------------------------------------------------
     def home(self) -> np.ndarray:
         return self.robot.home.copy()
+
+    def contact_evidence(self) -> ContactEvidence:
+        return NO_CONTACT_EVIDENCE  # the contact truth is in every tick's GroundTruth
 
     def reset(self, throw: ThrowSpec, q0: np.ndarray | None = None) -> Observation:
         """Start a trial from ``q0`` (default: the robot's home pose), robot at rest: the

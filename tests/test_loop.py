@@ -10,7 +10,7 @@ import pytest
 
 from harness.clock import SimulatedClock, WallClock
 from harness.loop import EpisodeResult, LoopConfig, RunIdentity, run_episode, run_trial
-from harness.protocols import CONTROL_PERIOD_S, Command, ControllerStats, GroundTruth, Observation, Outcome, ThrowSpec
+from harness.protocols import CONTROL_PERIOD_S, NO_CONTACT_EVIDENCE, Command, ControllerStats, GroundTruth, Observation, Outcome, ThrowSpec
 from harness.robot import load_robot
 
 ROBOT = load_robot()
@@ -62,6 +62,9 @@ class ScriptedBackend:
 
     def diagnostics(self):
         return {"steps": len(self.calls)}
+
+    def contact_evidence(self):
+        return NO_CONTACT_EVIDENCE
 
     def close(self):
         pass
@@ -304,3 +307,33 @@ def test_solver_fault_mid_trial_is_a_recorded_outcome():
     counts = json.loads(rec.status_counts)
     assert rec.error == "" and rec.outcome in {o.value for o in Outcome}
     assert counts.get("exception", 0) > 0, counts
+
+
+class SensorOnlyBackend(ScriptedBackend):
+    """Hardware-like: no ground truth; a rim hit known only from its sensors' evidence."""
+
+    def __init__(self, struck_s=float("nan"), **kw):
+        super().__init__(**kw)
+        self.struck_s = struck_s
+
+    def ground_truth(self):
+        return None
+
+    def contact_evidence(self):
+        from harness.protocols import ContactEvidence
+
+        return ContactEvidence(frame_struck_s=self.struck_s)
+
+
+def test_a_backends_rim_hit_evidence_makes_a_rim_hit_where_it_has_no_contact_truth():
+    cfg = LoopConfig(time_limit_s=0.6)
+    rec, trace = run_trial(ScriptedController(), SensorOnlyBackend(struck_s=0.3), THROW, ROBOT, cfg, IDENT)
+    assert rec.outcome == Outcome.RIM_HIT.value
+    assert np.flatnonzero(trace.touched_frame).tolist() == [int(np.argmax(trace.t >= 0.3))]  # the tick that covers it
+    rec, _ = run_trial(ScriptedController(), SensorOnlyBackend(), THROW, ROBOT, cfg, IDENT)
+    assert rec.outcome == Outcome.MISSED.value  # no evidence: it never touched the head
+    rec, _ = run_trial(ScriptedController(), SensorOnlyBackend(struck_s=0.3, pocket_from=0.1), THROW, ROBOT,
+                       LoopConfig(time_limit_s=0.6, catch_source="proximity"), IDENT)
+    assert rec.outcome == Outcome.CAUGHT.value  # the catch sensor decides a catch
+    rec, _ = run_trial(ScriptedController(), SensorOnlyBackend(struck_s=5.0), THROW, ROBOT, cfg, IDENT)
+    assert rec.outcome == Outcome.MISSED.value  # a strike after the trial's last tick is not in it
