@@ -62,6 +62,7 @@ from harness.robot import load_robot
 from harness.stereo_model import STREAM_PERCEPTION
 from harness.throws import trial_rng
 from harness.validation import require_range
+from sim.compiled import fly_ball
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import GATE_M, NetConfig, PocketPhysics, load_pocket_geometry
@@ -312,6 +313,9 @@ class PyBulletBackend:
         self._proximity_due = math.inf  # s, the next proximity sample
         if self._fast:
             self._build_ball_world()
+            self._flight_state = np.zeros(13)  # the compiled free flight's ball (see _compiled_flight)
+            self._flight_out = np.zeros((self.substeps, 13))
+            self._aero_q = 0.5 * self.ball_params.air_density * self.ball_params.area_m2  # as aero_force_point
 
     # -- world construction ------------------------------------------------------------------
     def _build_world(self, pocket_restitution: float) -> None:
@@ -666,7 +670,7 @@ class PyBulletBackend:
         before a step). A ball enters from the main world only clear of the floor
         (``FLOOR_ENTRY_M``): a floor contact in progress stays where it started."""
         c = self.client
-        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
+        pos, orn = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
         vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
         if not self._free_tick and pos[2] - self.ball_params.radius_m <= FLOOR_ENTRY_M:
             return False
@@ -675,6 +679,7 @@ class PyBulletBackend:
         accel = abs(GRAVITY[2]) + 2.0 * math.sqrt(fx * fx + fy * fy + fz * fz) / self.world_ball.mass_kg + 1.0
         speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
         reach = speed * period + accel * period * period + FREE_MARGIN_M
+        self._flight_entry = (pos, orn, vel, spin, reach)  # for _free_period
         q, qd = self.servo.sample(self.t)
         # the pocket's gate: frame origin within [t - refresh, t + period]
         horizon = period + self.pocket.refresh_steps * dt
@@ -712,7 +717,14 @@ class PyBulletBackend:
         (:meth:`_sight_surely_clear`) no ray is cast (only the mesh could occlude); otherwise the main world is stepped
         once from the servo's state, as every step of the full path does, so that the occlusion
         rays meet the arm where they would have, and the ball is placed there for them. The
-        proximity sensor's volume lies inside the pocket's gate, so the ball is outside it."""
+        proximity sensor's volume lies inside the pocket's gate, so the ball is outside it.
+
+        Where the floor is out of the ball's reach too (and the proximity sensor's volume inside
+        the gate) the ball-only world is not stepped: :meth:`_compiled_flight` computes the tick."""
+        pos, orn, vel, spin, reach = self._flight_entry
+        if self._proximity_radius < GATE_M and pos[2] - self.ball_params.radius_m - reach > FLOOR_ENTRY_M:
+            self._compiled_flight(pos, orn, vel, spin)
+            return
         c, ball = self.client, self._ball_id
         fc, fb = self._free_client, self._free_ball
         here = p.getBasePositionAndOrientation(ball, physicsClientId=c)[0], p.getBaseVelocity(ball, physicsClientId=c)
@@ -754,6 +766,48 @@ class PyBulletBackend:
         self._hand_ball(fc, fb, c, ball)
         self._ball_ref = (c, ball)
         self.pocket.forget_head()
+
+    def _compiled_flight(self, pos, orn, vel, spin) -> None:
+        """A free tick (:meth:`_free_period`) of a ball that can touch nothing, not even the
+        floor: its ``substeps`` physics steps in one compiled call (:func:`sim.compiled.fly_ball`,
+        PyBullet's update to float round-off) from the main world's state (``pos`` (3,),
+        orientation ``orn`` (4,), ``vel`` (3,), ``spin`` (3,)), written back to the main world
+        once at the end. Camera frames, the main-world step a frame's occlusion rays may need,
+        and the sensors' samples happen at the same physics steps as in the ball-only world."""
+        c, ball = self.client, self._ball_id
+        self._free_tick = True
+        self.free_ticks += 1
+        state, out, world = self._flight_state, self._flight_out, self.world_ball
+        state[0:3], state[3:7], state[7:10], state[10:13] = pos, orn, vel, spin
+        fly_ball(state, self.substeps, self.dt, GRAVITY[2], world.mass_kg, self._aero_q, world.drag_coefficient,
+                 world.lift_scale, world.radius_m, self.cfg.drag_scale, out)
+        dt, frames = self.dt, self._frames
+        for i in range(self.substeps):
+            t_step = self.t
+            self._step_index += 1
+            t = self.t = self._step_index * dt
+            if frames and frames[0] <= t + 1e-12:
+                row = out[i]
+                pos_t, vel_t = row[0:3], row[7:10]
+                due = [(tf, pos_t - vel_t * (t - tf), vel_t) for tf in frames if tf <= t + 1e-12]
+                if all(self._sight_surely_clear(pf) for _, pf, _ in due):
+                    self._capture_due(due, rays_clear=True)
+                else:  # the arm as the full path's step leaves it, and the ball, for the ray casts
+                    self._drive_joints(t_step)
+                    p.stepSimulation(physicsClientId=c)
+                    self._place_ball(row)
+                    self._capture_due(due)
+            if self._joint_due <= t + 1e-12:
+                self._take_joint_samples(t + 1e-12)
+        self._sample_sensors()  # the tick's proximity samples at once: the ball is outside the volume
+        self._place_ball(state)
+        self.pocket.forget_head()
+
+    def _place_ball(self, state: np.ndarray) -> None:
+        """The main world's ball set to ``state`` (13,: position, orientation, velocity, spin)."""
+        c, ball, x = self.client, self._ball_id, state.tolist()
+        p.resetBasePositionAndOrientation(ball, x[0:3], x[3:7], physicsClientId=c)
+        p.resetBaseVelocity(ball, x[7:10], x[10:13], physicsClientId=c)
 
     @staticmethod
     def _hand_ball(src_client: int, src: int, dst_client: int, dst: int) -> None:

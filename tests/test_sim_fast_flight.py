@@ -87,21 +87,56 @@ def test_ball_only_world_steps_the_ball_bit_for_bit_as_the_main_world():
 
 
 def test_fast_flight_keeps_every_outcome_of_the_full_path(full_path):
-    """Most ticks run in the ball-only world and change no contact, pocket or proximity outcome;
-    the ball's state differs by float round-off only, from its first hand-back to the main world
-    on (PyBullet reports the orientation through a rotation matrix). Until then everything,
-    perception included, is bit-identical. (Afterwards a sight line grazing the frame of a
-    touching ball can flip a frame's occlusion: perception may differ from there on.)"""
+    """Most ticks run off the main world and change no contact, pocket or proximity outcome;
+    the ball's state differs by float round-off only, from the first free tick on (the compiled
+    flight is PyBullet's update to round-off; a hand-back rounds the orientation through a
+    rotation matrix). Until then everything, perception included, is bit-identical.
+    (Afterwards a sight line grazing the frame of a touching ball can flip a frame's occlusion:
+    perception may differ from there on.)"""
     fast = run_ticks(SimConfig(fast_flight=True), THROWS)
     for (flags0, truth0, seen0, _, free0), (flags1, truth1, seen1, _, free1) in zip(full_path, fast):
         assert not any(free0) and sum(free1) > 60
         assert flags1 == flags0
         assert np.max(np.abs(truth1[:, :3] - truth0[:, :3])) < 1e-12  # ball position, m
         assert np.allclose(truth1, truth0, rtol=0.0, atol=1e-9)
-        handback = free1.index(False)  # the first full tick: the ball back in the main world
-        assert handback > 30
-        np.testing.assert_array_equal(truth1[:handback], truth0[:handback])
-        np.testing.assert_array_equal(seen1[:handback], seen0[:handback])
+        first_free = free1.index(True)
+        np.testing.assert_array_equal(truth1[:first_free], truth0[:first_free])
+        np.testing.assert_array_equal(seen1[:first_free], seen0[:first_free])
+
+
+def test_compiled_flight_is_pybullets_update_to_round_off():
+    """sim.compiled.fly_ball against PyBullet's own stepping of the ball (aerodynamic force
+    applied each step, spin, a turned start orientation), 0.8 s in control ticks of 8 steps:
+    position, velocity, orientation (up to the quaternion's sign) and spin agree to round-off."""
+    from sim.compiled import fly_ball
+
+    backend = PyBulletBackend(SimConfig(fast_flight=True, drag_scale=1.3), robot=ROBOT)
+    try:
+        backend.reset(THROWS[0])
+        client, ball = backend._free_client, backend._free_ball
+        start = [0.0, 0.0, 2.5, 0.1, 0.2, 0.3, math.sqrt(0.86), -5.0, 0.3, 2.0, 5.0, -30.0, 10.0]
+        p.resetBasePositionAndOrientation(ball, start[0:3], start[3:7], physicsClientId=client)
+        p.resetBaseVelocity(ball, start[7:10], start[10:13], physicsClientId=client)
+        state, out, world = np.array(start), np.zeros((8, 13)), backend.world_ball
+        worst = np.zeros(4)
+        for _ in range(60):
+            for _ in range(8):
+                v, w = p.getBaseVelocity(ball, physicsClientId=client)
+                x, _ = p.getBasePositionAndOrientation(ball, physicsClientId=client)
+                p.applyExternalForce(ball, -1, backend._aero_force(v, w), x, p.WORLD_FRAME, physicsClientId=client)
+                p.stepSimulation(physicsClientId=client)
+            fly_ball(state, 8, backend.dt, -9.81, world.mass_kg, backend._aero_q, world.drag_coefficient,
+                     world.lift_scale, world.radius_m, 1.3, out)
+            np.testing.assert_array_equal(out[-1], state)
+            x, o = (np.array(a) for a in p.getBasePositionAndOrientation(ball, physicsClientId=client))
+            v, w = (np.array(a) for a in p.getBaseVelocity(ball, physicsClientId=client))
+            worst = np.maximum(worst, [np.abs(x - state[0:3]).max(), np.abs(v - state[7:10]).max(),
+                                       min(np.abs(o - state[3:7]).max(), np.abs(o + state[3:7]).max()),
+                                       np.abs(w - state[10:13]).max()])
+        assert state[2] < 1.0 and np.abs(state[0:3] - start[0:3]).max() > 3.0  # it flew
+        assert worst[0] < 1e-13 and worst[1] < 1e-13 and worst[2] < 1e-13 and worst[3] < 1e-12, worst
+    finally:
+        backend.close()
 
 
 def test_reused_world_is_bit_identical_to_a_rebuilt_one(full_path):
