@@ -62,7 +62,8 @@ from harness.robot import load_robot
 from harness.stereo_model import STREAM_PERCEPTION
 from harness.throws import trial_rng
 from harness.validation import require_range
-from sim.compiled import fly_ball
+from sim.compiled import (arm_boxes_clear, ball_reach_and_gate, fly_ball, joint_speed_bounds, lever_reach,
+                          sight_lines_miss_boxes)
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import GATE_M, NetConfig, PocketPhysics, load_pocket_geometry
@@ -229,32 +230,6 @@ def _add_ball(client: int, ball: BallParams, rolling_friction: float) -> int:
     return body
 
 
-def _segment_misses_box(start, end, lo, hi, margin: float) -> bool:
-    """True when the segment ``start`` -> ``end`` (3,) stays outside the box [lo, hi] (3,)
-    grown by ``margin`` (m) on every side (slab test)."""
-    t0, t1 = 0.0, 1.0
-    for s, e, a, b in zip(start, end, lo, hi):
-        a, b, d = a - margin, b + margin, e - s
-        if d == 0.0:
-            if not a <= s <= b:
-                return True
-            continue
-        u, v = (a - s) / d, (b - s) / d
-        if u > v:
-            u, v = v, u
-        t0, t1 = max(t0, u), min(t1, v)
-        if t0 > t1:
-            return True
-    return False
-
-
-def _box_distance(point, lo, hi) -> float:
-    """Distance (m) from ``point`` (3,) to the box [lo, hi] (0 inside)."""
-    x, y, z = point
-    dx, dy, dz = max(lo[0] - x, 0.0, x - hi[0]), max(lo[1] - y, 0.0, y - hi[1]), max(lo[2] - z, 0.0, z - hi[2])
-    return math.sqrt(dx ** 2 + dy ** 2 + dz ** 2)
-
-
 def _corner_radius(box: tuple[np.ndarray, np.ndarray]) -> float:
     """Largest distance (m) of a head-frame box (min (3,), max (3,)) from the head origin."""
     lo, hi = box
@@ -348,10 +323,12 @@ class PyBulletBackend:
         if self._fast:
             levers = link_levers(self.robot, c, self._robot_id)
             self._levers = {link: lever.tolist() for link, lever in levers.items()}
-            self._lever_max = np.max(list(levers.values()), axis=0).tolist()  # per joint, over the links
+            self._lever_max = np.max(list(levers.values()), axis=0)  # per joint, over the links
             self._moving_links = [link for link in self._levers if link >= 0]
             limits = self.servo.limits
-            self._joint_limits = list(zip(limits.qdd_max, limits.qd_max))
+            self._qdd_max = np.array(limits.qdd_max, dtype=float)
+            self._qd_max = np.array(limits.qd_max, dtype=float)
+            self._tick_speeds = np.zeros(len(self._qd_max))  # joint speed bounds of this tick (gate, sight lines)
             self._ball_probe = p.createCollisionShape(p.GEOM_SPHERE, radius=self.ball_params.radius_m,
                                                       physicsClientId=c)
             self._sight_probe = p.createCollisionShape(p.GEOM_CAPSULE, radius=1e-4, height=SIGHT_PROBE_M,
@@ -360,7 +337,7 @@ class PyBulletBackend:
             frame = p.getLinkState(self._robot_id, self._frame_link, computeForwardKinematics=1, physicsClientId=c)[4]
             self._frame_offset = float(np.linalg.norm(np.subtract(frame, head)))
             # the frame origin (the pocket's gate centre) moves no faster than the head's lever + the offset
-            self._frame_lever = chain_levers(self.robot, radius=self._frame_offset)
+            self._frame_lever = np.array(chain_levers(self.robot, radius=self._frame_offset))
         self._set_trial_materials(pocket_restitution)
 
     def _set_trial_materials(self, pocket_restitution: float) -> None:
@@ -400,6 +377,12 @@ class PyBulletBackend:
         self.free_ticks = 0
         self.world_ball = draw_trial_ball(
             self.ball_params, trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_BALL_AERO))
+        if self._fast:  # the free-ball gate's constants (see sim.compiled.ball_reach_and_gate)
+            wb = self.world_ball
+            self._gate_consts = np.array([
+                CONTROL_PERIOD_S, CONTROL_PERIOD_S + self.pocket.refresh_steps * self.dt, wb.mass_kg,
+                0.5 * wb.air_density * wb.area_m2, wb.drag_coefficient, wb.lift_scale, wb.radius_m,
+                self.cfg.drag_scale, GATE_M + self._frame_offset, FREE_MARGIN_M, abs(float(GRAVITY[2]))])
         c = self.client
         q0 = self.robot.home if q0 is None else np.asarray(q0, dtype=float)
         for j, qj in zip(self._joints, q0):
@@ -612,14 +595,17 @@ class PyBulletBackend:
         self._arm_posed_t = t
         self._arm_boxes = None
 
-    def _boxes(self) -> tuple[tuple[list, list], tuple[list, list]]:
-        """World AABBs (lo (3,), hi (3,)) of the main world's robot as posed now: the union over
-        the moving links, and the fixed base's (cached until the arm is posed again)."""
+    def _boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """World AABBs of the main world's robot as posed now, as arrays (3,): the union over
+        the moving links (lo, hi), then the fixed base's (lo, hi) (cached until the arm is posed
+        again)."""
         if self._arm_boxes is None:
             body, c = self._robot_id, self.client
             lows, highs = zip(*[p.getAABB(body, link, c) for link in self._moving_links])
+            base_lo, base_hi = p.getAABB(body, -1, c)
             # per axis the first smallest / largest over the links, as a running min / max gives
-            self._arm_boxes = ((list(map(min, zip(*lows))), list(map(max, zip(*highs)))), p.getAABB(body, -1, c))
+            self._arm_boxes = (np.array(list(map(min, zip(*lows)))), np.array(list(map(max, zip(*highs)))),
+                               np.array(base_lo), np.array(base_hi))
         return self._arm_boxes
 
     def _sight_surely_clear(self, ball_pos) -> bool:
@@ -630,12 +616,12 @@ class PyBulletBackend:
         span = self.t - self._arm_posed_t + self.dt
         speeds = self._tick_speeds
         margin = 1e-3 + 1e-4  # the integrated pose's offset, the capsule's radius
-        widest = margin + sum(map(mul, self._lever_max, speeds)) * span
-        (arm_lo, arm_hi), (base_lo, base_hi) = self._boxes()
-        if all(_segment_misses_box(cam, ball_pos, arm_lo, arm_hi, widest)
-               and _segment_misses_box(cam, ball_pos, base_lo, base_hi, margin) for cam in self._cam_list):
+        widest = lever_reach(self._lever_max, speeds, span, margin)
+        arm_lo, arm_hi, base_lo, base_hi = self._boxes()
+        if sight_lines_miss_boxes(self._cams, ball_pos, arm_lo, arm_hi, widest, base_lo, base_hi, margin):
             return True  # clear of the robot's bounding boxes: no finer test needed
-        bx, by, bz = ball_pos
+        speeds = speeds.tolist()
+        bx, by, bz = ball_pos.tolist()
         for cx, cy, cz in self._cam_list:
             dx, dy, dz = bx - cx, by - cy, bz - cz
             length = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -675,33 +661,29 @@ class PyBulletBackend:
         if not self._free_tick and pos[2] - self.ball_params.radius_m <= FLOOR_ENTRY_M:
             return False
         period, dt = CONTROL_PERIOD_S, self.dt
-        fx, fy, fz = self._aero_force(vel, spin)
-        accel = abs(GRAVITY[2]) + 2.0 * math.sqrt(fx * fx + fy * fy + fz * fz) / self.world_ball.mass_kg + 1.0
-        speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-        reach = speed * period + accel * period * period + FREE_MARGIN_M
-        self._flight_entry = (pos, orn, vel, spin, reach)  # for _free_period
-        q, qd = self.servo.sample(self.t)
-        # the pocket's gate: frame origin within [t - refresh, t + period]
-        horizon = period + self.pocket.refresh_steps * dt
-        speeds = [min(abs(v) + a * horizon, v_max) for v, (a, v_max) in zip(qd, self._joint_limits)]
+        q, qd = self.servo.sample_arrays(self.t)
         seen = self._head_seen
-        head = seen[1:] if seen is not None and seen[0] == self.t else self.robot.fk(np.asarray(q))[0]
-        dx, dy, dz = pos[0] - head[0], pos[1] - head[1], pos[2] - head[2]
-        gate = GATE_M + self._frame_offset + reach + sum(map(mul, self._frame_lever, speeds)) * horizon
-        if dx * dx + dy * dy + dz * dz <= gate * gate:
+        head = seen[1:] if seen is not None and seen[0] == self.t else tuple(self.robot.fk(q)[0].tolist())
+        speeds = self._tick_speeds
+        # reach, and the pocket's gate: frame origin within [t - refresh, t + period] (compiled)
+        reach, outside_gate = ball_reach_and_gate(pos, vel, spin, head, qd, self._qdd_max, self._qd_max,
+                                                  self._frame_lever, self._gate_consts, speeds)
+        self._flight_entry = (pos, orn, vel, spin, reach)  # for _free_period
+        if not outside_gate:
             return False
         # the collision shapes: posed at _arm_posed_t, integrated one step, moving until t + period
         if self.t - self._arm_posed_t > period:  # a stale pose widens every bound: pose the arm now
+            qd = qd.copy()  # (sample_arrays' view is rewritten by the next sample)
             self._drive_joints()  # (a full tick's first step writes the same state again)
         horizon = max(self.t - self._arm_posed_t + dt, period)
         span = self.t + period - self._arm_posed_t + dt
-        speeds = [min(abs(v) + a * horizon, v_max) for v, (a, v_max) in zip(qd, self._joint_limits)]
-        self._tick_speeds = speeds  # for the sight lines of this tick's camera frames
+        joint_speed_bounds(qd, self._qdd_max, self._qd_max, horizon, speeds)  # also for this tick's sight lines
         reach += 1e-3  # PyBullet's integrated pose vs the servo's over one step
-        widest = reach + sum(map(mul, self._lever_max, speeds)) * span
-        (arm_lo, arm_hi), (base_lo, base_hi) = self._boxes()
-        if _box_distance(pos, arm_lo, arm_hi) > widest and _box_distance(pos, base_lo, base_hi) > reach:
+        widest = lever_reach(self._lever_max, speeds, span, reach)
+        arm_lo, arm_hi, base_lo, base_hi = self._boxes()
+        if arm_boxes_clear(pos, reach, widest, arm_lo, arm_hi, base_lo, base_hi):
             return True  # clear of the robot's bounding boxes: no finer test needed
+        speeds = speeds.tolist()
         for cp in p.getClosestPoints(-1, self._robot_id, widest, collisionShapeA=self._ball_probe,
                                      collisionShapePositionA=pos, physicsClientId=c):
             if cp[8] <= reach + sum(map(mul, self._levers[cp[4]], speeds)) * span:

@@ -81,3 +81,97 @@ def fly_ball(state, n, dt, gravity_z, mass, q, drag_coefficient, lift_scale, rad
         norm = math.sqrt(nx * nx + ny * ny + nz * nz + nw * nw)
         state[3], state[4], state[5], state[6] = nx / norm, ny / norm, nz / norm, nw / norm
         out[i, :] = state
+
+
+# -- fast_flight's bounds (sim.backend): the plain-Python arithmetic of session 5, compiled -------
+
+
+@njit(cache=True)
+def segment_misses_box(start, end, lo, hi, margin):
+    """True when the segment ``start`` -> ``end`` (3,) stays outside the box [lo, hi] (3,)
+    grown by ``margin`` (m) on every side (slab test)."""
+    t0, t1 = 0.0, 1.0
+    for k in range(3):
+        s, a, b = start[k], lo[k] - margin, hi[k] + margin
+        d = end[k] - s
+        if d == 0.0:
+            if not (a <= s and s <= b):
+                return True
+            continue
+        u, v = (a - s) / d, (b - s) / d
+        if u > v:
+            u, v = v, u
+        t0, t1 = pymax(t0, u), pymin(t1, v)
+        if t0 > t1:
+            return True
+    return False
+
+
+@njit(cache=True)
+def box_distance(point, lo, hi):
+    """Distance (m) from ``point`` (3,) to the box [lo, hi] (3,) (0 inside)."""
+    total = 0.0
+    for k in range(3):
+        d = pymax(pymax(lo[k] - point[k], 0.0), point[k] - hi[k])
+        total += d * d
+    return math.sqrt(total)
+
+
+@njit(cache=True, inline="always")
+def _dot(a, b):
+    """sum(map(mul, a, b)) as Python evaluates it (left to right from 0)."""
+    total = 0.0
+    for i in range(len(a)):
+        total += a[i] * b[i]
+    return total
+
+
+@njit(cache=True)
+def joint_speed_bounds(qd, qdd_max, qd_max, horizon, out):
+    """Per joint ``min(|qd| + qdd_max horizon, qd_max)`` (rad/s or m/s) into ``out`` (7,)."""
+    for i in range(len(qd)):
+        out[i] = pymin(abs(qd[i]) + qdd_max[i] * horizon, qd_max[i])
+
+
+@njit(cache=True)
+def ball_reach_and_gate(pos, vel, spin, head, qd, qdd_max, qd_max, frame_lever, consts, speeds):
+    """The first stage of the free-ball gate (``PyBulletBackend._ball_surely_free``): the ball's
+    ``reach`` over a tick (m: its speed and twice its aerodynamic plus gravity's acceleration, + 1 m/s^2,
+    + a margin) and whether it stays outside the pocket's gate around the frame (True) or may
+    enter it (False). ``consts``: period s, gate horizon s, mass kg, 1/2 rho A, C_D, lift scale,
+    radius m, drag scale, GATE_M + frame offset m, FREE_MARGIN_M, |g|. ``speeds`` (7,) receives
+    the joint speed bounds over the gate horizon."""
+    period, horizon, mass = consts[0], consts[1], consts[2]
+    fx, fy, fz = aero_force_kernel(vel[0], vel[1], vel[2], spin[0], spin[1], spin[2], consts[3], consts[4],
+                                   consts[5], consts[6], consts[7])
+    accel = consts[10] + 2.0 * math.sqrt(fx * fx + fy * fy + fz * fz) / mass + 1.0
+    speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+    reach = speed * period + accel * period * period + consts[9]
+    joint_speed_bounds(qd, qdd_max, qd_max, horizon, speeds)
+    dx, dy, dz = pos[0] - head[0], pos[1] - head[1], pos[2] - head[2]
+    gate = consts[8] + reach + _dot(frame_lever, speeds) * horizon
+    return reach, not (dx * dx + dy * dy + dz * dz <= gate * gate)
+
+
+@njit(cache=True)
+def arm_boxes_clear(pos, reach, widest, arm_lo, arm_hi, base_lo, base_hi):
+    """The ball at ``pos`` farther than ``widest`` from the moving links' box and than ``reach``
+    from the base's (m)."""
+    return box_distance(pos, arm_lo, arm_hi) > widest and box_distance(pos, base_lo, base_hi) > reach
+
+
+@njit(cache=True)
+def sight_lines_miss_boxes(cams, ball, arm_lo, arm_hi, arm_margin, base_lo, base_hi, base_margin):
+    """Every camera's (rows of ``cams`` (k, 3)) segment to ``ball`` (3,) misses the moving
+    links' box grown by ``arm_margin`` and the base's grown by ``base_margin`` (m)."""
+    for i in range(cams.shape[0]):
+        if not (segment_misses_box(cams[i], ball, arm_lo, arm_hi, arm_margin)
+                and segment_misses_box(cams[i], ball, base_lo, base_hi, base_margin)):
+            return False
+    return True
+
+
+@njit(cache=True)
+def lever_reach(levers, speeds, span, margin):
+    """``margin + levers . speeds * span`` (m): how far a robot point may move over ``span`` s."""
+    return margin + _dot(levers, speeds) * span

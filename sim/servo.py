@@ -412,6 +412,16 @@ class Servo:
         out = self._out
         return out[0].tolist(), out[1].tolist()
 
+    def sample_arrays(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`sample` as views (7,) of the servo's output row (the same floats), valid until
+        the next ``sample*`` call: no lists built."""
+        if t > self._t_limit:
+            self._reserve(t)
+        if not _advance_state(self._buf, t):
+            raise ValueError(f"servo state at t={t} s outside the integrated span")
+        out = self._out
+        return out[0], out[1]
+
     def near_tick(self, t: float) -> bool:
         """True when ``t`` (s) is the trial's start or earlier, or lies within a few
         ``_EPS_T`` of a tick boundary: there the state :meth:`sample` returns depends on whether

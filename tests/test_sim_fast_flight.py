@@ -200,13 +200,13 @@ def test_sight_probe_clears_only_lines_that_miss_the_robot():
                                        physicsClientId=c)
             backend._arm_posed_t = backend.t - backend.dt  # posed now: no motion allowance
             backend._arm_boxes = None
-            backend._tick_speeds = [0.0] * 7
+            backend._tick_speeds = np.zeros(7)
             head = ROBOT.fk(q)[0]
             for point in head + rng.normal(0.0, 0.5, (25, 3)):
                 target = point.tolist()
                 hits = p.rayTestBatch(backend._cam_list, [target] * 2, physicsClientId=c)
                 robot_hit = any(h[0] == backend._robot_id for h in hits)
-                if backend._sight_surely_clear(target):
+                if backend._sight_surely_clear(point):
                     clear += 1
                     assert not robot_hit
                 blocked += robot_hit
@@ -218,7 +218,7 @@ def test_sight_probe_clears_only_lines_that_miss_the_robot():
 def test_box_helpers_agree_with_sampling():
     """The slab test never calls a segment clear that passes through the grown box, and the
     point-box distance is that of the nearest box point (sampled segments and clamped points)."""
-    from sim.backend import _box_distance, _segment_misses_box
+    from sim.compiled import box_distance, segment_misses_box
 
     rng = np.random.default_rng(8)
     lo, hi = np.array([-0.2, -0.1, 0.5]), np.array([0.3, 0.4, 1.2])
@@ -228,11 +228,11 @@ def test_box_helpers_agree_with_sampling():
         margin = float(rng.uniform(0.0, 0.2))
         points = a + np.linspace(0.0, 1.0, 400)[:, None] * (b - a)
         inside = np.any(np.all((points >= lo - margin) & (points <= hi + margin), axis=1))
-        if _segment_misses_box(a.tolist(), b.tolist(), lo.tolist(), hi.tolist(), margin):
+        if segment_misses_box(a, b, lo, hi, margin):
             misses += 1
             assert not inside
         else:
             hits += 1
-        d = _box_distance(a.tolist(), lo.tolist(), hi.tolist())
+        d = box_distance(a, lo, hi)
         assert d == pytest.approx(float(np.linalg.norm(a - np.clip(a, lo, hi))), abs=1e-12)
     assert misses > 300 and hits > 300
