@@ -26,13 +26,13 @@ Restitution in Bullet multiplies the two bodies' coefficients, so the ball's own
 1 and the floor / pocket / arm carry the pair's value.
 
 Speed paths (servo actuator, no GUI; ``backend.fast_flight=false backend.reuse_world=false`` is
-the full path): ``fast_flight`` runs a control tick in a second PyBullet world holding only the
-floor and the ball whenever bounds on the ball's and the arm's motion prove the ball cannot reach
-the robot or the pocket's gate within it; there PyBullet steps the ball exactly as the main world
-would (bit for bit), the arm lives in the servo, and the main world is stepped only at a camera
-frame whose sight lines may touch the arm. Handing the ball back rounds its orientation (PyBullet
-reports it through a rotation matrix), so the state after the first hand-back differs by float
-round-off. ``reuse_world`` resets the loaded world between trials instead of reloading it (bit-
+the full path): ``fast_flight`` computes a control tick without the main world whenever bounds
+on the ball's and the arm's motion prove the ball cannot reach the robot or the pocket mesh within
+it: a ball clear of the floor too in one compiled call (:func:`sim.compiled.fly_ball`, PyBullet's
+update to float round-off), else in a second PyBullet world holding only the floor and the ball
+(bit for bit as the main world would); the arm lives in the servo, and the main world is stepped
+only at a camera frame whose sight lines may touch the arm. The ball's state therefore differs by
+float round-off from the first free tick on (~1e-13 m). ``reuse_world`` resets the loaded world between trials instead of reloading it (bit-
 identical). Checks: tests/test_sim_fast_flight.py, benchmarks/sim_equivalence.py.
 """
 
@@ -66,7 +66,7 @@ from sim.compiled import (arm_boxes_clear, ball_reach_and_gate, fly_ball, joint_
                           sight_lines_miss_boxes)
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
-from sim.net import GATE_M, NetConfig, PocketPhysics, load_pocket_geometry
+from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
 from sim.servo import ActuatorConfig, Servo, ServoLimits
 
 STREAM_WORLD = 101  # trial_rng stream ids of the simulator's own randomness
@@ -74,6 +74,7 @@ STREAM_JOINT_SENSOR = 103
 STREAM_PROXIMITY = 104
 # STREAM_BALL_AERO (the world ball's C_D / lift draw) is harness.ball's: the emulated cell draws the same ball;
 # STREAM_PERCEPTION (the stereo frames' variates) is harness.stereo_model's: its tracker draws the same frames
+GATE_BOX_MARGIN_M = 1e-3  # m, the free-ball gate box's margin on top of the motion bounds (FK vs PyBullet: 1e-6)
 OCCLUSION_GATE_M = 0.5  # m, ball-to-head distance under which the pocket mesh is ray-tested
 FREE_MARGIN_M = 0.05  # m, clearance the free-ball gate keeps on top of every motion bound
 FLOOR_ENTRY_M = 0.05  # m, a ball enters the ball-only world only this far above touching the floor
@@ -113,12 +114,13 @@ class SimConfig:
     # bucket (and pocket_restitution_min/max, pocket_friction, which then have no effect)
     net: NetConfig = field(default_factory=NetConfig)
     # speed paths, servo actuator only (with actuator.model=pd, or gui=true, they have no effect):
-    # fast_flight: while the ball surely cannot reach the robot within a control tick, step it in a
-    # PyBullet world of its own (ball + floor; the same engine and update, bit for bit) and pose the
-    # arm in the main world only where something reads it (occlusion ray casts at camera frames).
+    # fast_flight: while the ball surely cannot reach the robot or the pocket mesh within a control
+    # tick, step it without the main world (one compiled call per tick, or a ball + floor PyBullet
+    # world near the floor) and pose the arm in the main world only where something reads it
+    # (occlusion ray casts at camera frames).
     # reuse_world: reset the loaded world between trials instead of reloading it.
-    # fast_flight is opt-in: ~1.3x faster (sim_speed.json), every outcome the same, but the ball's
-    # state after its first hand-back differs by float round-off, so records are not bit-identical
+    # fast_flight is opt-in: faster (sim_speed.json), every outcome the same in the equivalence
+    # sweeps, but the ball's state differs by float round-off, so records are not bit-identical
     # to the full path's (the committed studies ran the full path). reuse_world is bit-identical: on.
     fast_flight: bool = False
     reuse_world: bool = True
@@ -230,6 +232,24 @@ def _add_ball(client: int, ball: BallParams, rolling_friction: float) -> int:
     return body
 
 
+def _free_gate_box(geom, net: NetConfig, radius: float, *volumes) -> tuple[np.ndarray, np.ndarray]:
+    """Head-frame box (lo (3,), hi (3,)) that a ball centre must stay out of while it flies
+    alone (``fast_flight``): where the pocket mesh can touch it, joined with ``volumes`` (head-
+    frame boxes: the proximity sensor's, the pocket's). The mesh pushes only a ball whose centre
+    lies over the opening (x, z) and nearer than ``radius`` to the rest surface along its normal
+    (:mod:`sim.net`'s wrench); the surface spans y in [tie, depth] with normals no flatter than
+    ``ny_min`` (its steepest slope at the opening's edges), so the centre is within
+    ``radius / ny_min`` of that y range."""
+    sag = geom.depth_m - geom.tie_depth_m
+    gx, gz = 2.0 * sag / (0.5 * (geom.x_max - geom.x_min)), 2.0 * sag / (0.5 * (geom.z_max - geom.z_min))
+    dy = radius * math.sqrt(1.0 + gx * gx + gz * gz)
+    lo = np.array([geom.x_min, geom.tie_depth_m - dy, geom.z_min])
+    hi = np.array([geom.x_max, geom.depth_m + dy, geom.z_max])
+    for v_lo, v_hi in volumes:
+        lo, hi = np.minimum(lo, v_lo), np.maximum(hi, v_hi)
+    return lo, hi
+
+
 def _corner_radius(box: tuple[np.ndarray, np.ndarray]) -> float:
     """Largest distance (m) of a head-frame box (min (3,), max (3,)) from the head origin."""
     lo, hi = box
@@ -324,7 +344,10 @@ class PyBulletBackend:
             levers = link_levers(self.robot, c, self._robot_id)
             self._levers = {link: lever.tolist() for link, lever in levers.items()}
             self._lever_max = np.max(list(levers.values()), axis=0)  # per joint, over the links
-            self._moving_links = [link for link in self._levers if link >= 0]
+            # the links the ball can touch: with the mesh pocket the head link's bucket is no
+            # surface for the ball (and no occluder for the rays), the gate box stands for the mesh
+            self._skip_link = self._head if self.pocket.mesh else None
+            self._moving_links = [link for link in self._levers if link >= 0 and link != self._skip_link]
             limits = self.servo.limits
             self._qdd_max = np.array(limits.qdd_max, dtype=float)
             self._qd_max = np.array(limits.qd_max, dtype=float)
@@ -333,11 +356,10 @@ class PyBulletBackend:
                                                       physicsClientId=c)
             self._sight_probe = p.createCollisionShape(p.GEOM_CAPSULE, radius=1e-4, height=SIGHT_PROBE_M,
                                                        physicsClientId=c)
-            head = p.getLinkState(self._robot_id, self._head, computeForwardKinematics=1, physicsClientId=c)[4]
-            frame = p.getLinkState(self._robot_id, self._frame_link, computeForwardKinematics=1, physicsClientId=c)[4]
-            self._frame_offset = float(np.linalg.norm(np.subtract(frame, head)))
-            # the frame origin (the pocket's gate centre) moves no faster than the head's lever + the offset
-            self._frame_lever = np.array(chain_levers(self.robot, radius=self._frame_offset))
+            self._gate_box = _free_gate_box(self.pocket.geom, self.cfg.net, self.ball_params.radius_m,
+                                            self.robot.proximity_volume, self.robot.pocket_volume)
+            # a point of the box moves no faster than the head's lever + its distance from the head origin
+            self._gate_box_lever = np.array(chain_levers(self.robot, radius=_corner_radius(self._gate_box)))
         self._set_trial_materials(pocket_restitution)
 
     def _set_trial_materials(self, pocket_restitution: float) -> None:
@@ -382,7 +404,7 @@ class PyBulletBackend:
             self._gate_consts = np.array([
                 CONTROL_PERIOD_S, CONTROL_PERIOD_S + self.pocket.refresh_steps * self.dt, wb.mass_kg,
                 0.5 * wb.air_density * wb.area_m2, wb.drag_coefficient, wb.lift_scale, wb.radius_m,
-                self.cfg.drag_scale, GATE_M + self._frame_offset, FREE_MARGIN_M, abs(float(GRAVITY[2]))])
+                self.cfg.drag_scale, GATE_BOX_MARGIN_M, FREE_MARGIN_M, abs(float(GRAVITY[2]))])
         c = self.client
         q0 = self.robot.home if q0 is None else np.asarray(q0, dtype=float)
         for j, qj in zip(self._joints, q0):
@@ -637,7 +659,7 @@ class PyBulletBackend:
             for cp in p.getClosestPoints(-1, self._robot_id, widest, collisionShapeA=self._sight_probe,
                                          collisionShapePositionA=(cx + h * ux, cy + h * uy, cz + h * uz),
                                          collisionShapeOrientationA=orn, physicsClientId=self.client):
-                if cp[8] <= margin + sum(map(mul, self._levers[cp[4]], speeds)) * span:
+                if cp[4] != self._skip_link and cp[8] <= margin + sum(map(mul, self._levers[cp[4]], speeds)) * span:
                     return False
         return True
 
@@ -649,12 +671,16 @@ class PyBulletBackend:
         within ``|qd(t)| + qdd_max |s|`` of the servo's state now (the servo's acceleration
         limit, both ways in time) and within ``qd_max``; a robot point then moves no faster than
         :func:`link_levers` times those speeds. The ball (the main world holds its state
-        between ticks) must be farther than that from every collision shape of the robot as
-        posed in the main world (``getClosestPoints``, the pose ``_arm_posed_t`` old plus the
-        step PyBullet integrated it), and farther from the frame link than the pocket's gate
-        (:data:`sim.net.GATE_M`; the pocket may sample the frame up to its refresh interval
-        before a step). A ball enters from the main world only clear of the floor
-        (``FLOOR_ENTRY_M``): a floor contact in progress stays where it started."""
+        between ticks) must be farther than that from every collision shape of the robot it can
+        touch as posed in the main world (``getClosestPoints``, the pose ``_arm_posed_t`` old plus
+        the step PyBullet integrated it; with the mesh pocket not the head link's bucket, which
+        the ball passes through), and its centre outside the gate box (:func:`_free_gate_box`:
+        where the mesh can push it, and the sensor volumes) over the tick and the pocket's
+        refresh interval. Within :data:`sim.net.GATE_M` of the head but outside that box the
+        pocket evaluates a mesh that cannot touch the ball: no force, no contact, the same
+        outcome (until session 6 the gate was that sphere). A ball enters from the main world
+        only clear of the floor (``FLOOR_ENTRY_M``): a floor contact in progress stays where it
+        started."""
         c = self.client
         pos, orn = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
         vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
@@ -663,11 +689,14 @@ class PyBulletBackend:
         period, dt = CONTROL_PERIOD_S, self.dt
         q, qd = self.servo.sample_arrays(self.t)
         seen = self._head_seen
-        head = seen[1:] if seen is not None and seen[0] == self.t else tuple(self.robot.fk(q)[0].tolist())
+        if seen is not None and seen[0] == self.t:
+            head, head_rot = seen[1:], self._head_rot_seen
+        else:
+            head, head_rot = self.robot.fk(q)
         speeds = self._tick_speeds
-        # reach, and the pocket's gate: frame origin within [t - refresh, t + period] (compiled)
-        reach, outside_gate = ball_reach_and_gate(pos, vel, spin, head, qd, self._qdd_max, self._qd_max,
-                                                  self._frame_lever, self._gate_consts, speeds)
+        # reach, and the gate box: the head's within [t - refresh, t + period] (compiled)
+        reach, outside_gate = ball_reach_and_gate(pos, vel, spin, head, head_rot, qd, self._qdd_max, self._qd_max,
+                                                  self._gate_box_lever, *self._gate_box, self._gate_consts, speeds)
         self._flight_entry = (pos, orn, vel, spin, reach)  # for _free_period
         if not outside_gate:
             return False
@@ -686,7 +715,7 @@ class PyBulletBackend:
         speeds = speeds.tolist()
         for cp in p.getClosestPoints(-1, self._robot_id, widest, collisionShapeA=self._ball_probe,
                                      collisionShapePositionA=pos, physicsClientId=c):
-            if cp[8] <= reach + sum(map(mul, self._levers[cp[4]], speeds)) * span:
+            if cp[4] != self._skip_link and cp[8] <= reach + sum(map(mul, self._levers[cp[4]], speeds)) * span:
                 return False
         return True
 
@@ -704,7 +733,7 @@ class PyBulletBackend:
         Where the floor is out of the ball's reach too (and the proximity sensor's volume inside
         the gate) the ball-only world is not stepped: :meth:`_compiled_flight` computes the tick."""
         pos, orn, vel, spin, reach = self._flight_entry
-        if self._proximity_radius < GATE_M and pos[2] - self.ball_params.radius_m - reach > FLOOR_ENTRY_M:
+        if pos[2] - self.ball_params.radius_m - reach > FLOOR_ENTRY_M:
             self._compiled_flight(pos, orn, vel, spin)
             return
         c, ball = self.client, self._ball_id
@@ -717,7 +746,6 @@ class PyBulletBackend:
         self._free_tick = True
         self.free_ticks += 1
         dt, frames = self.dt, self._frames
-        absent_batched = self._proximity_radius < GATE_M
         get_velocity, get_pose, push, step = (p.getBaseVelocity, p.getBasePositionAndOrientation,
                                               p.applyExternalForce, p.stepSimulation)
         aero, world_frame = self._aero_force, p.WORLD_FRAME
@@ -738,13 +766,9 @@ class PyBulletBackend:
                     p.stepSimulation(physicsClientId=c)
                     self._hand_ball(fc, fb, c, ball)
                     self._capture_due(due)
-            if absent_batched:
-                if self._joint_due <= t + 1e-12:
-                    self._take_joint_samples(t + 1e-12)
-            elif self._sensors_due <= t + 1e-12:
-                self._sample_sensors()
-        if absent_batched:  # the tick's proximity samples at once: the ball is outside the volume
-            self._sample_sensors()
+            if self._joint_due <= t + 1e-12:
+                self._take_joint_samples(t + 1e-12)
+        self._sample_sensors()  # the tick's proximity samples at once: the ball is outside the volume
         self._hand_ball(fc, fb, c, ball)
         self._ball_ref = (c, ball)
         self.pocket.forget_head()
@@ -811,7 +835,7 @@ class PyBulletBackend:
         ps, ps_due = self.proximity_sensor, self._proximity_due
         if ps is not None:
             if ps_due <= now:
-                if self._free_tick and self._proximity_radius < GATE_M:  # see _free_period
+                if self._free_tick:  # the ball is outside the volume (the gate box holds it)
                     ps.sample_absent_until(now)
                 else:
                     client, ball = self._ball_ref
@@ -857,6 +881,7 @@ class PyBulletBackend:
         :meth:`_head_surely_beyond`."""
         head_pos, head_rot = self.robot.fk(self._joint_state()[0])
         self._head_seen = (self.t, *head_pos.tolist())
+        self._head_rot_seen = head_rot
         return head_pos, head_rot
 
     def _head_surely_beyond(self, point, radius: float) -> bool:
@@ -957,6 +982,7 @@ class PyBulletBackend:
         q, qd = self._joint_state()
         head_pos, head_rot = self.robot.fk(q)
         self._head_seen = (self.t, *head_pos.tolist())
+        self._head_rot_seen = head_rot
         ball_pos = np.asarray(pos)
         hx, hy, hz = self._head_seen[1:]
         dx, dy, dz = pos[0] - hx, pos[1] - hy, pos[2] - hz

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 
@@ -134,13 +135,18 @@ def joint_speed_bounds(qd, qdd_max, qd_max, horizon, out):
 
 
 @njit(cache=True)
-def ball_reach_and_gate(pos, vel, spin, head, qd, qdd_max, qd_max, frame_lever, consts, speeds):
+def ball_reach_and_gate(pos, vel, spin, head_pos, head_rot, qd, qdd_max, qd_max, box_lever, box_lo, box_hi, consts,
+                        speeds):
     """The first stage of the free-ball gate (``PyBulletBackend._ball_surely_free``): the ball's
-    ``reach`` over a tick (m: its speed and twice its aerodynamic plus gravity's acceleration, + 1 m/s^2,
-    + a margin) and whether it stays outside the pocket's gate around the frame (True) or may
-    enter it (False). ``consts``: period s, gate horizon s, mass kg, 1/2 rho A, C_D, lift scale,
-    radius m, drag scale, GATE_M + frame offset m, FREE_MARGIN_M, |g|. ``speeds`` (7,) receives
-    the joint speed bounds over the gate horizon."""
+    ``reach`` over a tick (m: its speed and twice its aerodynamic plus gravity's acceleration,
+    + 1 m/s^2, + a margin), and whether its centre stays outside the head-frame box
+    [``box_lo``, ``box_hi``] (3,) (the pocket mesh's touch region and the sensor volumes) over
+    the gate's horizon (True) or may enter it (False): its distance to the box, the head at
+    ``head_pos`` (3,) with axes the columns of ``head_rot`` (3, 3), exceeds ``reach`` + the
+    box's motion (``box_lever`` . the joint speed bounds x the horizon) + a margin.
+    ``consts``: period s, gate horizon s, mass kg, 1/2 rho A, C_D, lift scale, radius m, drag
+    scale, the box margin m, FREE_MARGIN_M, |g|. ``speeds`` (7,) receives the joint speed bounds
+    over the gate horizon."""
     period, horizon, mass = consts[0], consts[1], consts[2]
     fx, fy, fz = aero_force_kernel(vel[0], vel[1], vel[2], spin[0], spin[1], spin[2], consts[3], consts[4],
                                    consts[5], consts[6], consts[7])
@@ -148,9 +154,12 @@ def ball_reach_and_gate(pos, vel, spin, head, qd, qdd_max, qd_max, frame_lever, 
     speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
     reach = speed * period + accel * period * period + consts[9]
     joint_speed_bounds(qd, qdd_max, qd_max, horizon, speeds)
-    dx, dy, dz = pos[0] - head[0], pos[1] - head[1], pos[2] - head[2]
-    gate = consts[8] + reach + _dot(frame_lever, speeds) * horizon
-    return reach, not (dx * dx + dy * dy + dz * dz <= gate * gate)
+    dx, dy, dz = pos[0] - head_pos[0], pos[1] - head_pos[1], pos[2] - head_pos[2]
+    local = np.empty(3)
+    for k in range(3):
+        local[k] = dx * head_rot[0, k] + dy * head_rot[1, k] + dz * head_rot[2, k]
+    clearance = reach + _dot(box_lever, speeds) * horizon + consts[8]
+    return reach, box_distance(local, box_lo, box_hi) > clearance
 
 
 @njit(cache=True)

@@ -12,7 +12,7 @@ from harness.ball import LACROSSE
 from harness.protocols import CONTROL_PERIOD_S, Command
 from harness.robot import load_robot
 from harness.throws import ThrowerConfig, make_ledger
-from sim.backend import PyBulletBackend, SimConfig, link_levers
+from sim.backend import OCCLUSION_RAY_MASK, PyBulletBackend, SimConfig, link_levers
 
 ROBOT = load_robot()
 THROWS = make_ledger(ThrowerConfig(), 0, 3, ROBOT.workspace(), LACROSSE)
@@ -186,8 +186,9 @@ def test_link_levers_bound_every_collision_point_speed():
 
 def test_sight_probe_clears_only_lines_that_miss_the_robot():
     """Where the capsule probe calls both cameras' sight lines to a point clear, PyBullet's ray
-    casts from the cameras to that point hit no part of the robot (arm poses and points drawn at
-    random around the head); the probe is not vacuous."""
+    casts from the cameras to that point (with the occlusion rays' mask: the mesh pocket's
+    bucket is no occluder) hit no part of the robot (arm poses and points drawn at random around
+    the head); the probe is not vacuous."""
     backend = PyBulletBackend(SimConfig(fast_flight=True), robot=ROBOT)
     rng = np.random.default_rng(6)
     clear = blocked = 0
@@ -204,7 +205,9 @@ def test_sight_probe_clears_only_lines_that_miss_the_robot():
             head = ROBOT.fk(q)[0]
             for point in head + rng.normal(0.0, 0.5, (25, 3)):
                 target = point.tolist()
-                hits = p.rayTestBatch(backend._cam_list, [target] * 2, physicsClientId=c)
+                # the occlusion rays' mask: with the mesh pocket the head link's bucket is no occluder
+                hits = p.rayTestBatch(backend._cam_list, [target] * 2, collisionFilterMask=OCCLUSION_RAY_MASK,
+                                      physicsClientId=c)
                 robot_hit = any(h[0] == backend._robot_id for h in hits)
                 if backend._sight_surely_clear(point):
                     clear += 1
@@ -236,3 +239,30 @@ def test_box_helpers_agree_with_sampling():
         d = box_distance(a, lo, hi)
         assert d == pytest.approx(float(np.linalg.norm(a - np.clip(a, lo, hi))), abs=1e-12)
     assert misses > 300 and hits > 300
+
+
+def test_free_gate_box_holds_every_ball_the_mesh_can_touch():
+    """Every ball centre (head frame) at which the mesh starts to push the ball, from the front
+    or from behind (sim.net.integrate_contact over a vanishing step, with the side the pocket
+    gives a ball not in contact: sim.net.front_side), lies inside the free-ball gate's box, and
+    so do the proximity sensor's and the pocket's volumes; the box is not vacuous (the opening,
+    a few cm either side of the mesh)."""
+    from sim.backend import _free_gate_box
+    from sim.net import NetConfig, front_side, integrate_contact, load_pocket_geometry
+
+    geom, net = load_pocket_geometry(ROBOT.urdf_path, ROBOT.yaml_path), NetConfig()
+    r = LACROSSE.radius_m
+    lo, hi = _free_gate_box(geom, net, r, ROBOT.proximity_volume, ROBOT.pocket_volume)
+    for v_lo, v_hi in (ROBOT.proximity_volume, ROBOT.pocket_volume):
+        assert np.all(lo <= v_lo) and np.all(v_hi <= hi)
+    assert hi[1] - lo[1] < 0.15 and np.all(hi[[0, 2]] - lo[[0, 2]] < 0.3)
+    rng = np.random.default_rng(3)
+    touched = {1: 0, -1: 0}
+    zero = (0.0, 0.0, 0.0)
+    for point in rng.uniform(lo - 0.05, hi + 0.05, (40000, 3)):
+        at = tuple(point.tolist())
+        side = front_side(at, geom)
+        if integrate_contact(at, zero, zero, zero, zero, side, 1e-9, 1, geom, net, LACROSSE.mass_kg, r).touched:
+            touched[side] += 1
+            assert np.all(point >= lo) and np.all(point <= hi), (point, side)
+    assert touched[1] > 300 and touched[-1] > 300, touched
