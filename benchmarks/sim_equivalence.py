@@ -20,6 +20,9 @@ sensors on the servo's tick grid with jittered / dropped / outlier frames, PD mo
 rigid pocket and ideal sensors -- each with a fixed joint sweep and with commands computed from
 the observations), compared bit for bit tick by tick, with the diagnostics per episode.
 
+``--current-overrides KEY=VALUE ...`` runs the current tree with those Hydra overrides (e.g.
+``backend.fast_flight=true``): an opt-in path's records against the baseline's defaults.
+
 ``--ball-paths N`` adds, in the current tree, the ``fast_flight`` path (``backend.fast_flight=true``)
 and the default path (``reuse_world`` on) each against the old one (both off) on the speed
 benchmark's fixed joint sweep (``benchmarks/sim_speed.py``, N throws, 1.6 s each): per tick the
@@ -50,12 +53,13 @@ JOBS = (
 )
 
 
-def run_tree(tree: Path, out: Path, trials: int, seed: int, throwers: str) -> tuple[list[dict], float]:
+def run_tree(tree: Path, out: Path, trials: int, seed: int, throwers: str,
+             overrides: tuple[str, ...] = ()) -> tuple[list[dict], float]:
     env = dict(os.environ, PYTHONPATH=str(tree), JAX_PLATFORMS="cpu")
     t0 = time.perf_counter()
     for controller, extra in JOBS:
         cmd = [sys.executable, "-m", "harness", "-m", f"controller={controller}", f"thrower={throwers}",
-               f"trials={trials}", f"seed={seed}", "loop.latency_mode=modelled", *extra, "progress=false",
+               f"trials={trials}", f"seed={seed}", "loop.latency_mode=modelled", *extra, *overrides, "progress=false",
                f"hydra.sweep.dir={out / controller}"]
         with open(out.parent / f"{out.name}_{controller}.log", "w") as log:
             subprocess.run(cmd, cwd=tree, env=env, stdout=log, stderr=subprocess.STDOUT, check=True)
@@ -240,6 +244,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trials", type=int, default=30)
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--out", type=Path, default=None, help="JSON report (default: print only)")
+    ap.add_argument("--current-overrides", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="Hydra overrides for the current tree's runs only, e.g. backend.fast_flight=true: "
+                         "an opt-in path's records against the baseline's default ones")
     ap.add_argument("--ball-paths", type=int, default=0, metavar="N",
                     help="also compare the fast path with the old one on N speed-benchmark sweeps (current tree)")
     ap.add_argument("--traces", type=int, default=0, metavar="N",
@@ -248,12 +255,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="sim_equivalence_"))
     base, wall_b = run_tree(args.baseline.resolve(), work / "baseline", args.trials, args.seed, args.throwers)
-    cur, wall_c = run_tree(args.current.resolve(), work / "current", args.trials, args.seed, args.throwers)
+    cur, wall_c = run_tree(args.current.resolve(), work / "current", args.trials, args.seed, args.throwers,
+                           tuple(args.current_overrides))
     result = compare(base, cur)
     identical = not result["differences"] and result["n_compared"] == len(base) == len(cur) > 0
     report = {"identical": identical, "baseline_tree": str(args.baseline), "current_tree": str(args.current),
               "jobs": [c for c, _ in JOBS], "throwers": args.throwers.split(","), "trials": args.trials,
-              "seed": args.seed, "wall_s": {"baseline": round(wall_b, 1), "current": round(wall_c, 1)},
+              "seed": args.seed, "current_overrides": args.current_overrides, "wall_s": {"baseline": round(wall_b, 1), "current": round(wall_c, 1)},
               "max_relative_difference": max_relative(result), "work_dir": str(work), **result}
     for job, j in sorted(result["per_job"].items()):
         print(f"{job}: {j['identical']}/{j['n']} identical, caught {j['caught_baseline']} -> {j['caught_current']}")
