@@ -287,6 +287,18 @@ def _lateral_projector(axis: np.ndarray) -> np.ndarray:
     return proj
 
 
+@njit(cache=True)
+def _covariance_terms(r: np.ndarray, ray_scale: float, lateral_var: float, projector: np.ndarray) -> np.ndarray:
+    """``np.outer(r, r) * ray_scale + lateral_var * projector`` (3, 3), element by element as
+    numpy evaluates it (the same bits, tests/test_sim_speed_paths.py), without its
+    temporaries."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = (r[i] * r[j]) * ray_scale + lateral_var * projector[i, j]
+    return out
+
+
 @dataclass(frozen=True)
 class StereoNoiseModel:
     """The estimator's own model of a stereo tracker's position error -- its nominal
@@ -314,8 +326,8 @@ class StereoNoiseModel:
         scale = depth / self.reference_depth_m
         sig_depth = self.depth_sigma_m * scale * scale
         sig_lat = self.lateral_sigma_m * scale
-        # np.outer(r, r) is this product; the lateral projector is cached per axis (the same bits)
-        return (r[:, None] * r[None, :]) * (sig_depth / depth) ** 2 + sig_lat * sig_lat * _lateral_projector(axis)
+        # the lateral projector is cached per axis (the same bits)
+        return _covariance_terms(r, (sig_depth / depth) ** 2, sig_lat * sig_lat, _lateral_projector(axis))
 
 
 @dataclass(frozen=True)
