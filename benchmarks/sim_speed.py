@@ -24,8 +24,8 @@ machine), and the same for ``default``.
 with that tree first on ``PYTHONPATH``, the same three paths), alternating current and baseline
 ``--rounds`` times so that both see the same machine load, and reports per path the ratio of the
 medians (``speedup``, ``speedup_cpu``). ``--profile N``
-prints the timed episodes' top N functions instead (cProfile, CPU time; run with
-``PYTHONPATH=<an old checkout>`` for older code).
+prints the timed episodes' top N functions instead (cProfile, CPU time; of this checkout's code
+unless ``PYTHONPATH`` names another checkout).
 """
 
 from __future__ import annotations
@@ -200,6 +200,9 @@ def main() -> None:
     if args.profile:
         import cProfile
         import pstats
+
+        if not os.environ.get("PYTHONPATH"):  # this checkout's code, not an installed one's
+            sys.path.insert(0, str(ROOT))
 
         profiler = cProfile.Profile(time.process_time)
         measure(args.episodes, args.physics_rate, args.solver_iterations, profiler,
