@@ -201,8 +201,8 @@ def main() -> None:
         import cProfile
         import pstats
 
-        if not os.environ.get("PYTHONPATH"):  # this checkout's code, not an installed one's
-            sys.path.insert(0, str(ROOT))
+        if not os.environ.get("PYTHONPATH"):  # this checkout's code, not an installed one's: run again
+            os.execve(sys.executable, [sys.executable, *sys.argv], dict(os.environ, PYTHONPATH=str(ROOT)))
 
         profiler = cProfile.Profile(time.process_time)
         measure(args.episodes, args.physics_rate, args.solver_iterations, profiler,
