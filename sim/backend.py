@@ -954,8 +954,8 @@ class PyBulletBackend:
     def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint state now: the servo's (the arm follows it exactly), else PyBullet's."""
         if self.servo is not None:
-            q, qd = self.servo.sample(self.t)
-            return np.array(q), np.array(qd)
+            q, qd = self.servo.sample_arrays(self.t)
+            return q.copy(), qd.copy()
         states = p.getJointStates(self._robot_id, self._joints, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
