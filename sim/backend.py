@@ -291,6 +291,7 @@ class PyBulletBackend:
         self._proximity_radius = _corner_radius(self.robot.proximity_volume)
         self._pocket_radius_sq = (_corner_radius(self.robot.pocket_volume) + 1e-6) ** 2
         self._head_seen: tuple[float, float, float, float] | None = None  # (t, head position)
+        self._head_rot_seen: np.ndarray | None = None  # the head's rotation (3, 3) then
         self._throw: ThrowSpec | None = None
         self._ball_id = -1
         self._robot_id = -1
@@ -728,10 +729,10 @@ class PyBulletBackend:
         (:meth:`_sight_surely_clear`) no ray is cast (only the mesh could occlude); otherwise the main world is stepped
         once from the servo's state, as every step of the full path does, so that the occlusion
         rays meet the arm where they would have, and the ball is placed there for them. The
-        proximity sensor's volume lies inside the pocket's gate, so the ball is outside it.
+        proximity sensor's volume lies inside the gate box, so the ball is outside it.
 
-        Where the floor is out of the ball's reach too (and the proximity sensor's volume inside
-        the gate) the ball-only world is not stepped: :meth:`_compiled_flight` computes the tick."""
+        Where the floor is out of the ball's reach too the ball-only world is not stepped:
+        :meth:`_compiled_flight` computes the tick."""
         pos, orn, vel, spin, reach = self._flight_entry
         if pos[2] - self.ball_params.radius_m - reach > FLOOR_ENTRY_M:
             self._compiled_flight(pos, orn, vel, spin)
