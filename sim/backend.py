@@ -62,8 +62,7 @@ from harness.robot import load_robot
 from harness.stereo_model import STREAM_PERCEPTION
 from harness.throws import trial_rng
 from harness.validation import require_range
-from sim.compiled import (arm_boxes_clear, ball_reach_and_gate, fly_ball, joint_speed_bounds, lever_reach,
-                          sight_lines_miss_boxes)
+from sim.compiled import arm_boxes_clear, ball_reach_and_gate, fly_ball, sight_lines_miss_boxes
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
@@ -639,9 +638,9 @@ class PyBulletBackend:
         span = self.t - self._arm_posed_t + self.dt
         speeds = self._tick_speeds
         margin = 1e-3 + 1e-4  # the integrated pose's offset, the capsule's radius
-        widest = lever_reach(self._lever_max, speeds, span, margin)
-        arm_lo, arm_hi, base_lo, base_hi = self._boxes()
-        if sight_lines_miss_boxes(self._cams, ball_pos, arm_lo, arm_hi, widest, base_lo, base_hi, margin):
+        clear, widest = sight_lines_miss_boxes(self._cams, ball_pos, self._lever_max, speeds, span, margin,
+                                               *self._boxes())
+        if clear:
             return True  # clear of the robot's bounding boxes: no finer test needed
         speeds = speeds.tolist()
         bx, by, bz = ball_pos.tolist()
@@ -707,11 +706,11 @@ class PyBulletBackend:
             self._drive_joints()  # (a full tick's first step writes the same state again)
         horizon = max(self.t - self._arm_posed_t + dt, period)
         span = self.t + period - self._arm_posed_t + dt
-        joint_speed_bounds(qd, self._qdd_max, self._qd_max, horizon, speeds)  # also for this tick's sight lines
         reach += 1e-3  # PyBullet's integrated pose vs the servo's over one step
-        widest = lever_reach(self._lever_max, speeds, span, reach)
-        arm_lo, arm_hi, base_lo, base_hi = self._boxes()
-        if arm_boxes_clear(pos, reach, widest, arm_lo, arm_hi, base_lo, base_hi):
+        # (speeds: the joint speed bounds over the horizon, also for this tick's sight lines)
+        clear, widest = arm_boxes_clear(pos, qd, self._qdd_max, self._qd_max, horizon, span, reach, self._lever_max,
+                                        *self._boxes(), speeds)
+        if clear:
             return True  # clear of the robot's bounding boxes: no finer test needed
         speeds = speeds.tolist()
         for cp in p.getClosestPoints(-1, self._robot_id, widest, collisionShapeA=self._ball_probe,

@@ -163,24 +163,27 @@ def ball_reach_and_gate(pos, vel, spin, head_pos, head_rot, qd, qdd_max, qd_max,
 
 
 @njit(cache=True)
-def arm_boxes_clear(pos, reach, widest, arm_lo, arm_hi, base_lo, base_hi):
-    """The ball at ``pos`` farther than ``widest`` from the moving links' box and than ``reach``
-    from the base's (m)."""
-    return box_distance(pos, arm_lo, arm_hi) > widest and box_distance(pos, base_lo, base_hi) > reach
+def arm_boxes_clear(pos, qd, qdd_max, qd_max, horizon, span, reach, lever_max, arm_lo, arm_hi, base_lo, base_hi,
+                    speeds):
+    """The second stage of the free-ball gate: ``speeds`` (7,) <- the joint speed bounds over
+    ``horizon`` s (:func:`joint_speed_bounds`), ``widest`` = ``reach`` + the farthest a robot
+    point moves over ``span`` s (``lever_max`` . speeds x span), and whether the ball at
+    ``pos`` is farther than ``widest`` from the moving links' box and than ``reach`` from the
+    base's (m): (clear, widest)."""
+    joint_speed_bounds(qd, qdd_max, qd_max, horizon, speeds)
+    widest = reach + _dot(lever_max, speeds) * span
+    clear = box_distance(pos, arm_lo, arm_hi) > widest and box_distance(pos, base_lo, base_hi) > reach
+    return clear, widest
 
 
 @njit(cache=True)
-def sight_lines_miss_boxes(cams, ball, arm_lo, arm_hi, arm_margin, base_lo, base_hi, base_margin):
+def sight_lines_miss_boxes(cams, ball, lever_max, speeds, span, margin, arm_lo, arm_hi, base_lo, base_hi):
     """Every camera's (rows of ``cams`` (k, 3)) segment to ``ball`` (3,) misses the moving
-    links' box grown by ``arm_margin`` and the base's grown by ``base_margin`` (m)."""
+    links' box grown by ``widest`` = ``margin`` + the farthest a robot point moves over ``span``
+    s (``lever_max`` . ``speeds`` x span) and the base's grown by ``margin`` (m): (clear, widest)."""
+    widest = margin + _dot(lever_max, speeds) * span
     for i in range(cams.shape[0]):
-        if not (segment_misses_box(cams[i], ball, arm_lo, arm_hi, arm_margin)
-                and segment_misses_box(cams[i], ball, base_lo, base_hi, base_margin)):
-            return False
-    return True
-
-
-@njit(cache=True)
-def lever_reach(levers, speeds, span, margin):
-    """``margin + levers . speeds * span`` (m): how far a robot point may move over ``span`` s."""
-    return margin + _dot(levers, speeds) * span
+        if not (segment_misses_box(cams[i], ball, arm_lo, arm_hi, widest)
+                and segment_misses_box(cams[i], ball, base_lo, base_hi, margin)):
+            return False, widest
+    return True, widest
