@@ -231,19 +231,16 @@ def _add_ball(client: int, ball: BallParams, rolling_friction: float) -> int:
     return body
 
 
-def _free_gate_box(geom, net: NetConfig, radius: float, *volumes) -> tuple[np.ndarray, np.ndarray]:
+def _free_gate_box(touch: tuple, frame_in_head: tuple, *volumes) -> tuple[np.ndarray, np.ndarray]:
     """Head-frame box (lo (3,), hi (3,)) that a ball centre must stay out of while it flies
-    alone (``fast_flight``): where the pocket mesh can touch it, joined with ``volumes`` (head-
-    frame boxes: the proximity sensor's, the pocket's). The mesh pushes only a ball whose centre
-    lies over the opening (x, z) and nearer than ``radius`` to the rest surface along its normal
-    (:mod:`sim.net`'s wrench); the surface spans y in [tie, depth] with normals no flatter than
-    ``ny_min`` (its steepest slope at the opening's edges), so the centre is within
-    ``radius / ny_min`` of that y range."""
-    sag = geom.depth_m - geom.tie_depth_m
-    gx, gz = 2.0 * sag / (0.5 * (geom.x_max - geom.x_min)), 2.0 * sag / (0.5 * (geom.z_max - geom.z_min))
-    dy = radius * math.sqrt(1.0 + gx * gx + gz * gz)
-    lo = np.array([geom.x_min, geom.tie_depth_m - dy, geom.z_min])
-    hi = np.array([geom.x_max, geom.depth_m + dy, geom.z_max])
+    alone (``fast_flight``): the mesh's touch box (:func:`sim.net.touch_box`, in the frame
+    link's frame, placed by ``frame_in_head``: (position (3,), rotation (3, 3)) of that frame in
+    the head's; the box of its corners), joined with ``volumes`` (head-frame boxes: the
+    proximity sensor's, the pocket's)."""
+    (t_lo, t_hi), (offset, rot) = touch, frame_in_head
+    corners = np.array([[a, b, c] for a in (t_lo[0], t_hi[0]) for b in (t_lo[1], t_hi[1]) for c in (t_lo[2], t_hi[2])])
+    placed = corners @ np.asarray(rot).T + np.asarray(offset)
+    lo, hi = placed.min(axis=0), placed.max(axis=0)
     for v_lo, v_hi in volumes:
         lo, hi = np.minimum(lo, v_lo), np.maximum(hi, v_hi)
     return lo, hi
@@ -356,7 +353,12 @@ class PyBulletBackend:
                                                       physicsClientId=c)
             self._sight_probe = p.createCollisionShape(p.GEOM_CAPSULE, radius=1e-4, height=SIGHT_PROBE_M,
                                                        physicsClientId=c)
-            self._gate_box = _free_gate_box(self.pocket.geom, self.cfg.net, self.ball_params.radius_m,
+            head = p.getLinkState(self._robot_id, self._head, computeForwardKinematics=1, physicsClientId=c)
+            frame = p.getLinkState(self._robot_id, self._frame_link, computeForwardKinematics=1, physicsClientId=c)
+            head_rot = np.reshape(p.getMatrixFromQuaternion(head[5]), (3, 3))
+            frame_rot = np.reshape(p.getMatrixFromQuaternion(frame[5]), (3, 3))
+            frame_in_head = (head_rot.T @ np.subtract(frame[4], head[4]), head_rot.T @ frame_rot)
+            self._gate_box = _free_gate_box(self.pocket.touch_box, frame_in_head,
                                             self.robot.proximity_volume, self.robot.pocket_volume)
             # a point of the box moves no faster than the head's lever + its distance from the head origin
             self._gate_box_lever = np.array(chain_levers(self.robot, radius=_corner_radius(self._gate_box)))

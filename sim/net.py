@@ -300,6 +300,19 @@ def contact_substeps(cfg: NetConfig, mass: float, radius: float, dt: float) -> i
     return max(1, math.ceil(dt / min(bounds) - 1e-9))
 
 
+def touch_box(geom: PocketGeometry, radius: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Head-frame box (lo (3,), hi (3,), m) holding every ball centre the mesh can push (with the
+    side :func:`front_side` gives a ball not in contact): :func:`_wrench` pushes only over the
+    opening (x, z) and nearer than ``radius`` to the rest surface along its normal; the surface
+    spans y in [tie, depth] with normals no flatter than at its steepest slope (the opening's
+    edges), so the centre is within ``radius / ny_min`` of that y range
+    (tests/test_sim_fast_flight.py samples it)."""
+    sag = geom.depth_m - geom.tie_depth_m
+    gx, gz = 2.0 * sag / (0.5 * (geom.x_max - geom.x_min)), 2.0 * sag / (0.5 * (geom.z_max - geom.z_min))
+    dy = radius * math.sqrt(1.0 + gx * gx + gz * gz)
+    return (geom.x_min, geom.tie_depth_m - dy, geom.z_min), (geom.x_max, geom.depth_m + dy, geom.z_max)
+
+
 def front_side(position: tuple[float, float, float], geom: PocketGeometry) -> int:
     """+1 when the ball centre is in front of the rest surface (the pocket side), else -1; the
     surface is extended beyond the opening at its edge value."""
@@ -444,6 +457,10 @@ class PocketPhysics:
         self.n_sub = contact_substeps(cfg, mass, radius, dt)
         self.refresh_steps = max(1, refresh_steps)
         self.mesh = cfg.model == "mesh"
+        self.touch_box = touch_box(geom, radius)
+        # a ball nearer than this to the rest surface's y range cannot cross it within a step
+        # without being pushed (the box is thicker than a step's travel, see _clear_of_mesh)
+        self._touch_dy = geom.tie_depth_m - self.touch_box[0][1]
 
     def attach(self, client: int, robot_id: int, ball_id: int, head_link: int, frame_link: int) -> None:
         self.c, self.robot, self.ball = client, robot_id, ball_id
@@ -501,11 +518,13 @@ class PocketPhysics:
               hv[1] + hw[2] * rel[0] - hw[0] * rel[2],
               hv[2] + hw[0] * rel[1] - hw[1] * rel[0])
         r0 = _to_local(m, rel)
-        if not self._in_contact:
-            self._side = front_side(r0, self.geom)
         g = GRAVITY_XYZ
         acc_w = (other_force[0] / self.mass + g[0], other_force[1] / self.mass + g[1],
                  other_force[2] / self.mass + g[2])
+        if not self._in_contact:
+            self._side = front_side(r0, self.geom)
+            if self._clear_of_mesh(r0, (ball_vel[0] - vp[0], ball_vel[1] - vp[1], ball_vel[2] - vp[2]), acc_w):
+                return  # what integrate_contact would find: no push, still not in contact
         step = integrate_contact(
             r0, _to_local(m, (ball_vel[0] - vp[0], ball_vel[1] - vp[1], ball_vel[2] - vp[2])),
             _to_local(m, ball_spin), _to_local(m, hw), _to_local(m, acc_w), self._side,
@@ -539,6 +558,23 @@ class PocketPhysics:
         dr = _to_world(m, (step.position[0] - r0[0], step.position[1] - r0[1], step.position[2] - r0[2]))
         v1 = [ball_vel[i] + (acc_w[i] + force[i] / self.mass) * dt for i in range(3)]
         self._correction = tuple(vp[i] * dt + dr[i] - v1[i] * dt for i in range(3))
+
+    def _clear_of_mesh(self, r0, rel_vel, accel) -> bool:
+        """True only when the ball centre at ``r0`` (head frame), moving at ``rel_vel`` relative
+        to the head's material point with ``accel`` besides the mesh (m/s, m/s^2, world or head
+        frame: only their norms count), stays outside :attr:`touch_box` over the step: farther
+        from it than its travel ``|v| dt + |a| dt^2``, which is shorter than the box's margin
+        about the surface (so the side the step starts with holds). Then
+        :func:`integrate_contact` pushes nowhere: skipping it changes no bit."""
+        dt = self.dt
+        travel = (math.sqrt(rel_vel[0] ** 2 + rel_vel[1] ** 2 + rel_vel[2] ** 2) * dt
+                  + math.sqrt(accel[0] ** 2 + accel[1] ** 2 + accel[2] ** 2) * dt * dt)
+        if not travel < 0.5 * self._touch_dy:
+            return False
+        (lx, ly, lz), (hx, hy, hz) = self.touch_box
+        x, y, z = r0
+        dx, dy, dz = max(lx - x, 0.0, x - hx), max(ly - y, 0.0, y - hy), max(lz - z, 0.0, z - hz)
+        return dx * dx + dy * dy + dz * dz > (travel + 1e-9) ** 2
 
     def after_step(self) -> None:
         """Apply the position correction of the mesh contact; record the rigid contacts."""

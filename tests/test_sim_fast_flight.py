@@ -248,11 +248,11 @@ def test_free_gate_box_holds_every_ball_the_mesh_can_touch():
     so do the proximity sensor's and the pocket's volumes; the box is not vacuous (the opening,
     a few cm either side of the mesh)."""
     from sim.backend import _free_gate_box
-    from sim.net import NetConfig, front_side, integrate_contact, load_pocket_geometry
+    from sim.net import NetConfig, front_side, integrate_contact, load_pocket_geometry, touch_box
 
     geom, net = load_pocket_geometry(ROBOT.urdf_path, ROBOT.yaml_path), NetConfig()
     r = LACROSSE.radius_m
-    lo, hi = _free_gate_box(geom, net, r, ROBOT.proximity_volume, ROBOT.pocket_volume)
+    lo, hi = _free_gate_box(touch_box(geom, r), (np.zeros(3), np.eye(3)), ROBOT.proximity_volume, ROBOT.pocket_volume)
     for v_lo, v_hi in (ROBOT.proximity_volume, ROBOT.pocket_volume):
         assert np.all(lo <= v_lo) and np.all(v_hi <= hi)
     assert hi[1] - lo[1] < 0.15 and np.all(hi[[0, 2]] - lo[[0, 2]] < 0.3)

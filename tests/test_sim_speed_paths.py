@@ -329,3 +329,30 @@ def test_compiled_covariance_terms_are_the_bits_of_numpys_expression():
         sig_depth, sig_lat = noise.depth_sigma_m * scale * scale, noise.lateral_sigma_m * scale
         expected = (r[:, None] * r[None, :]) * (sig_depth / depth) ** 2 + sig_lat * sig_lat * _lateral_projector(axis)
         np.testing.assert_array_equal(noise.covariance(z, origin, axis), expected)
+
+
+def test_pocket_skips_only_steps_the_mesh_cannot_push():
+    """sim.net.PocketPhysics skips the contact integration of a step only where it pushes
+    nowhere: wherever _clear_of_mesh holds for a random ball state about the head (front or
+    behind, up to 8 m/s), integrate_contact over the step finds no touch; the skip is not
+    vacuous, nor the touches."""
+    from harness.ball import LACROSSE
+    from sim.net import NetConfig, PocketPhysics, front_side, integrate_contact, load_pocket_geometry
+
+    robot = load_robot()
+    geom, net = load_pocket_geometry(robot.urdf_path, robot.yaml_path), NetConfig()
+    pocket = PocketPhysics(net, geom, LACROSSE.mass_kg, LACROSSE.radius_m, 1 / 600, 8)
+    rng = np.random.default_rng(4)
+    skipped = touched = 0
+    zero = (0.0, 0.0, 0.0)
+    for _ in range(20000):
+        r0 = tuple(rng.uniform([-0.25, -0.15, -0.2], [0.25, 0.25, 0.2]).tolist())
+        vel = tuple(rng.uniform(-8.0, 8.0, 3).tolist())
+        acc = (0.0, -9.81, float(rng.uniform(-5.0, 5.0)))
+        step = integrate_contact(r0, vel, zero, zero, acc, front_side(r0, geom), pocket.dt, pocket.n_sub, geom, net,
+                                 LACROSSE.mass_kg, LACROSSE.radius_m)
+        touched += step.touched
+        if pocket._clear_of_mesh(r0, vel, acc):
+            skipped += 1
+            assert not step.touched, (r0, vel)
+    assert skipped > 5000 and touched > 500
