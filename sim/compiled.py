@@ -1,8 +1,10 @@
-"""Helpers of the simulator's compiled (numba) kernels: Python's own ``min`` / ``max`` semantics.
+"""The simulator's compiled (numba) kernels shared by its modules: Python's own ``min`` / ``max``
+semantics, the free ball's flight and the bounds of ``fast_flight``'s gate (:mod:`sim.backend`).
 
-The kernels must give the bits the plain-Python model gave: no fastmath (numba's default), and
-``min(a, b)`` / ``max(a, b)`` as Python evaluates them (the first argument unless the second is
-strictly smaller / larger; this matters for signed zeros and NaN).
+The kernels that replace plain-Python arithmetic must give the bits it gave: no fastmath (numba's
+default), and ``min(a, b)`` / ``max(a, b)`` as Python evaluates them (the first argument unless
+the second is strictly smaller / larger; this matters for signed zeros and NaN). The free flight
+(:func:`fly_ball`) stands in for PyBullet's own step and agrees with it to float round-off.
 """
 
 from __future__ import annotations

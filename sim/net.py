@@ -301,8 +301,9 @@ def contact_substeps(cfg: NetConfig, mass: float, radius: float, dt: float) -> i
 
 
 def touch_box(geom: PocketGeometry, radius: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """Head-frame box (lo (3,), hi (3,), m) holding every ball centre the mesh can push (with the
-    side :func:`front_side` gives a ball not in contact): :func:`_wrench` pushes only over the
+    """Box (lo (3,), hi (3,), m) in the pocket's frame (the frame link's, as :class:`PocketGeometry`)
+    holding every ball centre the mesh can push (with the side :func:`front_side` gives a ball not
+    in contact): :func:`_wrench` pushes only over the
     opening (x, z) and nearer than ``radius`` to the rest surface along its normal; the surface
     spans y in [tie, depth] with normals no flatter than at its steepest slope (the opening's
     edges), so the centre is within ``radius / ny_min`` of that y range
@@ -560,7 +561,7 @@ class PocketPhysics:
         self._correction = tuple(vp[i] * dt + dr[i] - v1[i] * dt for i in range(3))
 
     def _clear_of_mesh(self, r0, rel_vel, accel) -> bool:
-        """True only when the ball centre at ``r0`` (head frame), moving at ``rel_vel`` relative
+        """True only when the ball centre at ``r0`` (the pocket's frame), moving at ``rel_vel`` relative
         to the head's material point with ``accel`` besides the mesh (m/s, m/s^2, world or head
         frame: only their norms count), stays outside :attr:`touch_box` over the step: farther
         from it than its travel ``|v| dt + |a| dt^2``, which is shorter than the box's margin
