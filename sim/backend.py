@@ -26,13 +26,13 @@ Restitution in Bullet multiplies the two bodies' coefficients, so the ball's own
 1 and the floor / pocket / arm carry the pair's value.
 
 Speed paths (servo actuator, no GUI; ``backend.fast_flight=false backend.reuse_world=false`` is
-the full path): ``fast_flight`` runs a control tick in a second PyBullet world holding only the
-floor and the ball whenever bounds on the ball's and the arm's motion prove the ball cannot reach
-the robot or the pocket's gate within it; there PyBullet steps the ball exactly as the main world
-would (bit for bit), the arm lives in the servo, and the main world is stepped only at a camera
-frame whose sight lines may touch the arm. Handing the ball back rounds its orientation (PyBullet
-reports it through a rotation matrix), so the state after the first hand-back differs by float
-round-off. ``reuse_world`` resets the loaded world between trials instead of reloading it (bit-
+the full path): ``fast_flight`` computes a control tick without the main world whenever bounds
+on the ball's and the arm's motion prove the ball cannot reach the robot or the pocket mesh within
+it: a ball clear of the floor too in one compiled call (:func:`sim.compiled.fly_ball`, PyBullet's
+update to float round-off), else in a second PyBullet world holding only the floor and the ball
+(bit for bit as the main world would); the arm lives in the servo, and the main world is stepped
+only at a camera frame whose sight lines may touch the arm. The ball's state therefore differs by
+float round-off from the first free tick on (~1e-13 m). ``reuse_world`` resets the loaded world between trials instead of reloading it (bit-
 identical). Checks: tests/test_sim_fast_flight.py, benchmarks/sim_equivalence.py.
 """
 
@@ -64,9 +64,10 @@ from harness.robot import load_robot
 from harness.stereo_model import STREAM_PERCEPTION
 from harness.throws import trial_rng
 from harness.validation import require_range
+from sim.compiled import arm_boxes_clear, ball_reach_and_gate, fly_ball, sight_lines_miss_boxes
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
-from sim.net import GATE_M, NetConfig, PocketPhysics, load_pocket_geometry
+from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
 from sim.servo import ActuatorConfig, Servo, ServoLimits
 
 STREAM_WORLD = 101  # trial_rng stream ids of the simulator's own randomness
@@ -74,6 +75,7 @@ STREAM_JOINT_SENSOR = 103
 STREAM_PROXIMITY = 104
 # STREAM_BALL_AERO (the world ball's C_D / lift draw) is harness.ball's: the emulated cell draws the same ball;
 # STREAM_PERCEPTION (the stereo frames' variates) is harness.stereo_model's: its tracker draws the same frames
+GATE_BOX_MARGIN_M = 1e-3  # m, the free-ball gate box's margin on top of the motion bounds (FK vs PyBullet: 1e-6)
 OCCLUSION_GATE_M = 0.5  # m, ball-to-head distance under which the pocket mesh is ray-tested
 FREE_MARGIN_M = 0.05  # m, clearance the free-ball gate keeps on top of every motion bound
 FLOOR_ENTRY_M = 0.05  # m, a ball enters the ball-only world only this far above touching the floor
@@ -113,12 +115,13 @@ class SimConfig:
     # bucket (and pocket_restitution_min/max, pocket_friction, which then have no effect)
     net: NetConfig = field(default_factory=NetConfig)
     # speed paths, servo actuator only (with actuator.model=pd, or gui=true, they have no effect):
-    # fast_flight: while the ball surely cannot reach the robot within a control tick, step it in a
-    # PyBullet world of its own (ball + floor; the same engine and update, bit for bit) and pose the
-    # arm in the main world only where something reads it (occlusion ray casts at camera frames).
+    # fast_flight: while the ball surely cannot reach the robot or the pocket mesh within a control
+    # tick, step it without the main world (one compiled call per tick, or a ball + floor PyBullet
+    # world near the floor) and pose the arm in the main world only where something reads it
+    # (occlusion ray casts at camera frames).
     # reuse_world: reset the loaded world between trials instead of reloading it.
-    # fast_flight is opt-in: ~1.3x faster (sim_speed.json), every outcome the same, but the ball's
-    # state after its first hand-back differs by float round-off, so records are not bit-identical
+    # fast_flight is opt-in: faster (sim_speed.json), every outcome the same in the equivalence
+    # sweeps, but the ball's state differs by float round-off, so records are not bit-identical
     # to the full path's (the committed studies ran the full path). reuse_world is bit-identical: on.
     fast_flight: bool = False
     reuse_world: bool = True
@@ -230,30 +233,19 @@ def _add_ball(client: int, ball: BallParams, rolling_friction: float) -> int:
     return body
 
 
-def _segment_misses_box(start, end, lo, hi, margin: float) -> bool:
-    """True when the segment ``start`` -> ``end`` (3,) stays outside the box [lo, hi] (3,)
-    grown by ``margin`` (m) on every side (slab test)."""
-    t0, t1 = 0.0, 1.0
-    for s, e, a, b in zip(start, end, lo, hi):
-        a, b, d = a - margin, b + margin, e - s
-        if d == 0.0:
-            if not a <= s <= b:
-                return True
-            continue
-        u, v = (a - s) / d, (b - s) / d
-        if u > v:
-            u, v = v, u
-        t0, t1 = max(t0, u), min(t1, v)
-        if t0 > t1:
-            return True
-    return False
-
-
-def _box_distance(point, lo, hi) -> float:
-    """Distance (m) from ``point`` (3,) to the box [lo, hi] (0 inside)."""
-    x, y, z = point
-    dx, dy, dz = max(lo[0] - x, 0.0, x - hi[0]), max(lo[1] - y, 0.0, y - hi[1]), max(lo[2] - z, 0.0, z - hi[2])
-    return math.sqrt(dx ** 2 + dy ** 2 + dz ** 2)
+def _free_gate_box(touch: tuple, frame_in_head: tuple, *volumes) -> tuple[np.ndarray, np.ndarray]:
+    """Head-frame box (lo (3,), hi (3,)) that a ball centre must stay out of while it flies
+    alone (``fast_flight``): the mesh's touch box (:func:`sim.net.touch_box`, in the frame
+    link's frame, placed by ``frame_in_head``: (position (3,), rotation (3, 3)) of that frame in
+    the head's; the box of its corners), joined with ``volumes`` (head-frame boxes: the
+    proximity sensor's, the pocket's)."""
+    (t_lo, t_hi), (offset, rot) = touch, frame_in_head
+    corners = np.array([[a, b, c] for a in (t_lo[0], t_hi[0]) for b in (t_lo[1], t_hi[1]) for c in (t_lo[2], t_hi[2])])
+    placed = corners @ np.asarray(rot).T + np.asarray(offset)
+    lo, hi = placed.min(axis=0), placed.max(axis=0)
+    for v_lo, v_hi in volumes:
+        lo, hi = np.minimum(lo, v_lo), np.maximum(hi, v_hi)
+    return lo, hi
 
 
 def _corner_radius(box: tuple[np.ndarray, np.ndarray]) -> float:
@@ -297,6 +289,7 @@ class PyBulletBackend:
         self._proximity_radius = _corner_radius(self.robot.proximity_volume)
         self._pocket_radius_sq = (_corner_radius(self.robot.pocket_volume) + 1e-6) ** 2
         self._head_seen: tuple[float, float, float, float] | None = None  # (t, head position)
+        self._head_rot_seen: np.ndarray | None = None  # the head's rotation (3, 3) then
         self._throw: ThrowSpec | None = None
         self._ball_id = -1
         self._robot_id = -1
@@ -314,6 +307,9 @@ class PyBulletBackend:
         self._proximity_due = math.inf  # s, the next proximity sample
         if self._fast:
             self._build_ball_world()
+            self._flight_state = np.zeros(13)  # the compiled free flight's ball (see _compiled_flight)
+            self._flight_out = np.zeros((self.substeps, 13))
+            self._aero_q = 0.5 * self.ball_params.air_density * self.ball_params.area_m2  # as aero_force_point
 
     # -- world construction ------------------------------------------------------------------
     def _build_world(self, pocket_restitution: float) -> None:
@@ -346,19 +342,28 @@ class PyBulletBackend:
         if self._fast:
             levers = link_levers(self.robot, c, self._robot_id)
             self._levers = {link: lever.tolist() for link, lever in levers.items()}
-            self._lever_max = np.max(list(levers.values()), axis=0).tolist()  # per joint, over the links
-            self._moving_links = [link for link in self._levers if link >= 0]
+            self._lever_max = np.max(list(levers.values()), axis=0)  # per joint, over the links
+            # the links the ball can touch: with the mesh pocket the head link's bucket is no
+            # surface for the ball (and no occluder for the rays), the gate box stands for the mesh
+            self._skip_link = self._head if self.pocket.mesh else None
+            self._moving_links = [link for link in self._levers if link >= 0 and link != self._skip_link]
             limits = self.servo.limits
-            self._joint_limits = list(zip(limits.qdd_max, limits.qd_max))
+            self._qdd_max = np.array(limits.qdd_max, dtype=float)
+            self._qd_max = np.array(limits.qd_max, dtype=float)
+            self._tick_speeds = np.zeros(len(self._qd_max))  # joint speed bounds of this tick (gate, sight lines)
             self._ball_probe = p.createCollisionShape(p.GEOM_SPHERE, radius=self.ball_params.radius_m,
                                                       physicsClientId=c)
             self._sight_probe = p.createCollisionShape(p.GEOM_CAPSULE, radius=1e-4, height=SIGHT_PROBE_M,
                                                        physicsClientId=c)
-            head = p.getLinkState(self._robot_id, self._head, computeForwardKinematics=1, physicsClientId=c)[4]
-            frame = p.getLinkState(self._robot_id, self._frame_link, computeForwardKinematics=1, physicsClientId=c)[4]
-            self._frame_offset = float(np.linalg.norm(np.subtract(frame, head)))
-            # the frame origin (the pocket's gate centre) moves no faster than the head's lever + the offset
-            self._frame_lever = chain_levers(self.robot, radius=self._frame_offset)
+            head = p.getLinkState(self._robot_id, self._head, computeForwardKinematics=1, physicsClientId=c)
+            frame = p.getLinkState(self._robot_id, self._frame_link, computeForwardKinematics=1, physicsClientId=c)
+            head_rot = np.reshape(p.getMatrixFromQuaternion(head[5]), (3, 3))
+            frame_rot = np.reshape(p.getMatrixFromQuaternion(frame[5]), (3, 3))
+            frame_in_head = (head_rot.T @ np.subtract(frame[4], head[4]), head_rot.T @ frame_rot)
+            self._gate_box = _free_gate_box(self.pocket.touch_box, frame_in_head,
+                                            self.robot.proximity_volume, self.robot.pocket_volume)
+            # a point of the box moves no faster than the head's lever + its distance from the head origin
+            self._gate_box_lever = np.array(chain_levers(self.robot, radius=_corner_radius(self._gate_box)))
         self._set_trial_materials(pocket_restitution)
 
     def _set_trial_materials(self, pocket_restitution: float) -> None:
@@ -401,6 +406,12 @@ class PyBulletBackend:
         self.free_ticks = 0
         self.world_ball = draw_trial_ball(
             self.ball_params, trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_BALL_AERO))
+        if self._fast:  # the free-ball gate's constants (see sim.compiled.ball_reach_and_gate)
+            wb = self.world_ball
+            self._gate_consts = np.array([
+                CONTROL_PERIOD_S, CONTROL_PERIOD_S + self.pocket.refresh_steps * self.dt, wb.mass_kg,
+                0.5 * wb.air_density * wb.area_m2, wb.drag_coefficient, wb.lift_scale, wb.radius_m,
+                self.cfg.drag_scale, GATE_BOX_MARGIN_M, FREE_MARGIN_M, abs(float(GRAVITY[2]))])
         c = self.client
         q0 = self.robot.home if q0 is None else np.asarray(q0, dtype=float)
         for j, qj in zip(self._joints, q0):
@@ -613,14 +624,17 @@ class PyBulletBackend:
         self._arm_posed_t = t
         self._arm_boxes = None
 
-    def _boxes(self) -> tuple[tuple[list, list], tuple[list, list]]:
-        """World AABBs (lo (3,), hi (3,)) of the main world's robot as posed now: the union over
-        the moving links, and the fixed base's (cached until the arm is posed again)."""
+    def _boxes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """World AABBs of the main world's robot as posed now, as arrays (3,): the union over
+        the moving links (lo, hi), then the fixed base's (lo, hi) (cached until the arm is posed
+        again)."""
         if self._arm_boxes is None:
             body, c = self._robot_id, self.client
             lows, highs = zip(*[p.getAABB(body, link, c) for link in self._moving_links])
+            base_lo, base_hi = p.getAABB(body, -1, c)
             # per axis the first smallest / largest over the links, as a running min / max gives
-            self._arm_boxes = ((list(map(min, zip(*lows))), list(map(max, zip(*highs)))), p.getAABB(body, -1, c))
+            self._arm_boxes = (np.array(list(map(min, zip(*lows)))), np.array(list(map(max, zip(*highs)))),
+                               np.array(base_lo), np.array(base_hi))
         return self._arm_boxes
 
     def _sight_surely_clear(self, ball_pos) -> bool:
@@ -631,12 +645,12 @@ class PyBulletBackend:
         span = self.t - self._arm_posed_t + self.dt
         speeds = self._tick_speeds
         margin = 1e-3 + 1e-4  # the integrated pose's offset, the capsule's radius
-        widest = margin + sum(map(mul, self._lever_max, speeds)) * span
-        (arm_lo, arm_hi), (base_lo, base_hi) = self._boxes()
-        if all(_segment_misses_box(cam, ball_pos, arm_lo, arm_hi, widest)
-               and _segment_misses_box(cam, ball_pos, base_lo, base_hi, margin) for cam in self._cam_list):
+        clear, widest = sight_lines_miss_boxes(self._cams, ball_pos, self._lever_max, speeds, span, margin,
+                                               *self._boxes())
+        if clear:
             return True  # clear of the robot's bounding boxes: no finer test needed
-        bx, by, bz = ball_pos
+        speeds = speeds.tolist()
+        bx, by, bz = ball_pos.tolist()
         for cx, cy, cz in self._cam_list:
             dx, dy, dz = bx - cx, by - cy, bz - cz
             length = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -652,7 +666,7 @@ class PyBulletBackend:
             for cp in p.getClosestPoints(-1, self._robot_id, widest, collisionShapeA=self._sight_probe,
                                          collisionShapePositionA=(cx + h * ux, cy + h * uy, cz + h * uz),
                                          collisionShapeOrientationA=orn, physicsClientId=self.client):
-                if cp[8] <= margin + sum(map(mul, self._levers[cp[4]], speeds)) * span:
+                if cp[4] != self._skip_link and cp[8] <= margin + sum(map(mul, self._levers[cp[4]], speeds)) * span:
                     return False
         return True
 
@@ -664,47 +678,51 @@ class PyBulletBackend:
         within ``|qd(t)| + qdd_max |s|`` of the servo's state now (the servo's acceleration
         limit, both ways in time) and within ``qd_max``; a robot point then moves no faster than
         :func:`link_levers` times those speeds. The ball (the main world holds its state
-        between ticks) must be farther than that from every collision shape of the robot as
-        posed in the main world (``getClosestPoints``, the pose ``_arm_posed_t`` old plus the
-        step PyBullet integrated it), and farther from the frame link than the pocket's gate
-        (:data:`sim.net.GATE_M`; the pocket may sample the frame up to its refresh interval
-        before a step). A ball enters from the main world only clear of the floor
-        (``FLOOR_ENTRY_M``): a floor contact in progress stays where it started."""
+        between ticks) must be farther than that from every collision shape of the robot it can
+        touch as posed in the main world (``getClosestPoints``, the pose ``_arm_posed_t`` old plus
+        the step PyBullet integrated it; with the mesh pocket not the head link's bucket, which
+        the ball passes through), and its centre outside the gate box (:func:`_free_gate_box`:
+        where the mesh can push it, and the sensor volumes) over the tick and the pocket's
+        refresh interval. Within :data:`sim.net.GATE_M` of the head but outside that box the
+        pocket evaluates a mesh that cannot touch the ball: no force, no contact, the same
+        outcome (until session 6 the gate was that sphere). A ball enters from the main world
+        only clear of the floor (``FLOOR_ENTRY_M``): a floor contact in progress stays where it
+        started."""
         c = self.client
-        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
+        pos, orn = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
         vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
         if not self._free_tick and pos[2] - self.ball_params.radius_m <= FLOOR_ENTRY_M:
             return False
         period, dt = CONTROL_PERIOD_S, self.dt
-        fx, fy, fz = self._aero_force(vel, spin)
-        accel = abs(GRAVITY[2]) + 2.0 * math.sqrt(fx * fx + fy * fy + fz * fz) / self.world_ball.mass_kg + 1.0
-        speed = math.sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
-        reach = speed * period + accel * period * period + FREE_MARGIN_M
-        q, qd = self.servo.sample(self.t)
-        # the pocket's gate: frame origin within [t - refresh, t + period]
-        horizon = period + self.pocket.refresh_steps * dt
-        speeds = [min(abs(v) + a * horizon, v_max) for v, (a, v_max) in zip(qd, self._joint_limits)]
+        q, qd = self.servo.sample_arrays(self.t)
         seen = self._head_seen
-        head = seen[1:] if seen is not None and seen[0] == self.t else self.robot.fk(np.asarray(q))[0]
-        dx, dy, dz = pos[0] - head[0], pos[1] - head[1], pos[2] - head[2]
-        gate = GATE_M + self._frame_offset + reach + sum(map(mul, self._frame_lever, speeds)) * horizon
-        if dx * dx + dy * dy + dz * dz <= gate * gate:
+        if seen is not None and seen[0] == self.t:
+            head, head_rot = seen[1:], self._head_rot_seen
+        else:
+            head, head_rot = self.robot.fk(q)
+        speeds = self._tick_speeds
+        # reach, and the gate box: the head's within [t - refresh, t + period] (compiled)
+        reach, outside_gate = ball_reach_and_gate(pos, vel, spin, head, head_rot, qd, self._qdd_max, self._qd_max,
+                                                  self._gate_box_lever, *self._gate_box, self._gate_consts, speeds)
+        self._flight_entry = (pos, orn, vel, spin, reach)  # for _free_period
+        if not outside_gate:
             return False
         # the collision shapes: posed at _arm_posed_t, integrated one step, moving until t + period
         if self.t - self._arm_posed_t > period:  # a stale pose widens every bound: pose the arm now
+            qd = qd.copy()  # (sample_arrays' view is rewritten by the next sample)
             self._drive_joints()  # (a full tick's first step writes the same state again)
         horizon = max(self.t - self._arm_posed_t + dt, period)
         span = self.t + period - self._arm_posed_t + dt
-        speeds = [min(abs(v) + a * horizon, v_max) for v, (a, v_max) in zip(qd, self._joint_limits)]
-        self._tick_speeds = speeds  # for the sight lines of this tick's camera frames
         reach += 1e-3  # PyBullet's integrated pose vs the servo's over one step
-        widest = reach + sum(map(mul, self._lever_max, speeds)) * span
-        (arm_lo, arm_hi), (base_lo, base_hi) = self._boxes()
-        if _box_distance(pos, arm_lo, arm_hi) > widest and _box_distance(pos, base_lo, base_hi) > reach:
+        # (speeds: the joint speed bounds over the horizon, also for this tick's sight lines)
+        clear, widest = arm_boxes_clear(pos, qd, self._qdd_max, self._qd_max, horizon, span, reach, self._lever_max,
+                                        *self._boxes(), speeds)
+        if clear:
             return True  # clear of the robot's bounding boxes: no finer test needed
+        speeds = speeds.tolist()
         for cp in p.getClosestPoints(-1, self._robot_id, widest, collisionShapeA=self._ball_probe,
                                      collisionShapePositionA=pos, physicsClientId=c):
-            if cp[8] <= reach + sum(map(mul, self._levers[cp[4]], speeds)) * span:
+            if cp[4] != self._skip_link and cp[8] <= reach + sum(map(mul, self._levers[cp[4]], speeds)) * span:
                 return False
         return True
 
@@ -717,7 +735,14 @@ class PyBulletBackend:
         (:meth:`_sight_surely_clear`) no ray is cast (only the mesh could occlude); otherwise the main world is stepped
         once from the servo's state, as every step of the full path does, so that the occlusion
         rays meet the arm where they would have, and the ball is placed there for them. The
-        proximity sensor's volume lies inside the pocket's gate, so the ball is outside it."""
+        proximity sensor's volume lies inside the gate box, so the ball is outside it.
+
+        Where the floor is out of the ball's reach too the ball-only world is not stepped:
+        :meth:`_compiled_flight` computes the tick."""
+        pos, orn, vel, spin, reach = self._flight_entry
+        if pos[2] - self.ball_params.radius_m - reach > FLOOR_ENTRY_M:
+            self._compiled_flight(pos, orn, vel, spin)
+            return
         c, ball = self.client, self._ball_id
         fc, fb = self._free_client, self._free_ball
         here = p.getBasePositionAndOrientation(ball, physicsClientId=c)[0], p.getBaseVelocity(ball, physicsClientId=c)
@@ -728,7 +753,6 @@ class PyBulletBackend:
         self._free_tick = True
         self.free_ticks += 1
         dt, frames = self.dt, self._frames
-        absent_batched = self._proximity_radius < GATE_M
         get_velocity, get_pose, push, step = (p.getBaseVelocity, p.getBasePositionAndOrientation,
                                               p.applyExternalForce, p.stepSimulation)
         aero, world_frame = self._aero_force, p.WORLD_FRAME
@@ -749,16 +773,54 @@ class PyBulletBackend:
                     p.stepSimulation(physicsClientId=c)
                     self._hand_ball(fc, fb, c, ball)
                     self._capture_due(due)
-            if absent_batched:
-                if self._joint_due <= t + 1e-12:
-                    self._take_joint_samples(t + 1e-12)
-            elif self._sensors_due <= t + 1e-12:
-                self._sample_sensors()
-        if absent_batched:  # the tick's proximity samples at once: the ball is outside the volume
-            self._sample_sensors()
+            if self._joint_due <= t + 1e-12:
+                self._take_joint_samples(t + 1e-12)
+        self._sample_sensors()  # the tick's proximity samples at once: the ball is outside the volume
         self._hand_ball(fc, fb, c, ball)
         self._ball_ref = (c, ball)
         self.pocket.forget_head()
+
+    def _compiled_flight(self, pos, orn, vel, spin) -> None:
+        """A free tick (:meth:`_free_period`) of a ball that can touch nothing, not even the
+        floor: its ``substeps`` physics steps in one compiled call (:func:`sim.compiled.fly_ball`,
+        PyBullet's update to float round-off) from the main world's state (``pos`` (3,),
+        orientation ``orn`` (4,), ``vel`` (3,), ``spin`` (3,)), written back to the main world
+        once at the end. Camera frames, the main-world step a frame's occlusion rays may need,
+        and the sensors' samples happen at the same physics steps as in the ball-only world."""
+        c, ball = self.client, self._ball_id
+        self._free_tick = True
+        self.free_ticks += 1
+        state, out, world = self._flight_state, self._flight_out, self.world_ball
+        state[0:3], state[3:7], state[7:10], state[10:13] = pos, orn, vel, spin
+        fly_ball(state, self.substeps, self.dt, GRAVITY[2], world.mass_kg, self._aero_q, world.drag_coefficient,
+                 world.lift_scale, world.radius_m, self.cfg.drag_scale, out)
+        dt, frames = self.dt, self._frames
+        for i in range(self.substeps):
+            t_step = self.t
+            self._step_index += 1
+            t = self.t = self._step_index * dt
+            if frames and frames[0] <= t + 1e-12:
+                row = out[i]
+                pos_t, vel_t = row[0:3], row[7:10]
+                due = [(tf, pos_t - vel_t * (t - tf), vel_t) for tf in frames if tf <= t + 1e-12]
+                if all(self._sight_surely_clear(pf) for _, pf, _ in due):
+                    self._capture_due(due, rays_clear=True)
+                else:  # the arm as the full path's step leaves it, and the ball, for the ray casts
+                    self._drive_joints(t_step)
+                    p.stepSimulation(physicsClientId=c)
+                    self._place_ball(row)
+                    self._capture_due(due)
+            if self._joint_due <= t + 1e-12:
+                self._take_joint_samples(t + 1e-12)
+        self._sample_sensors()  # the tick's proximity samples at once: the ball is outside the volume
+        self._place_ball(state)
+        self.pocket.forget_head()
+
+    def _place_ball(self, state: np.ndarray) -> None:
+        """The main world's ball set to ``state`` (13,: position, orientation, velocity, spin)."""
+        c, ball, x = self.client, self._ball_id, state.tolist()
+        p.resetBasePositionAndOrientation(ball, x[0:3], x[3:7], physicsClientId=c)
+        p.resetBaseVelocity(ball, x[7:10], x[10:13], physicsClientId=c)
 
     @staticmethod
     def _hand_ball(src_client: int, src: int, dst_client: int, dst: int) -> None:
@@ -780,7 +842,7 @@ class PyBulletBackend:
         ps, ps_due = self.proximity_sensor, self._proximity_due
         if ps is not None:
             if ps_due <= now:
-                if self._free_tick and self._proximity_radius < GATE_M:  # see _free_period
+                if self._free_tick:  # the ball is outside the volume (the gate box holds it)
                     ps.sample_absent_until(now)
                 else:
                     client, ball = self._ball_ref
@@ -826,6 +888,7 @@ class PyBulletBackend:
         :meth:`_head_surely_beyond`."""
         head_pos, head_rot = self.robot.fk(self._joint_state()[0])
         self._head_seen = (self.t, *head_pos.tolist())
+        self._head_rot_seen = head_rot
         return head_pos, head_rot
 
     def _head_surely_beyond(self, point, radius: float) -> bool:
@@ -898,8 +961,8 @@ class PyBulletBackend:
     def _joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """True joint state now: the servo's (the arm follows it exactly), else PyBullet's."""
         if self.servo is not None:
-            q, qd = self.servo.sample(self.t)
-            return np.array(q), np.array(qd)
+            q, qd = self.servo.sample_arrays(self.t)
+            return q.copy(), qd.copy()
         states = p.getJointStates(self._robot_id, self._joints, physicsClientId=self.client)
         return np.array([s[0] for s in states]), np.array([s[1] for s in states])
 
@@ -926,6 +989,7 @@ class PyBulletBackend:
         q, qd = self._joint_state()
         head_pos, head_rot = self.robot.fk(q)
         self._head_seen = (self.t, *head_pos.tolist())
+        self._head_rot_seen = head_rot
         ball_pos = np.asarray(pos)
         hx, hy, hz = self._head_seen[1:]
         dx, dy, dz = pos[0] - hx, pos[1] - hy, pos[2] - hz

@@ -12,7 +12,7 @@ from harness.ball import LACROSSE
 from harness.protocols import CONTROL_PERIOD_S, Command
 from harness.robot import load_robot
 from harness.throws import ThrowerConfig, make_ledger
-from sim.backend import PyBulletBackend, SimConfig, link_levers
+from sim.backend import OCCLUSION_RAY_MASK, PyBulletBackend, SimConfig, link_levers
 
 ROBOT = load_robot()
 THROWS = make_ledger(ThrowerConfig(), 0, 3, ROBOT.workspace(), LACROSSE)
@@ -87,21 +87,56 @@ def test_ball_only_world_steps_the_ball_bit_for_bit_as_the_main_world():
 
 
 def test_fast_flight_keeps_every_outcome_of_the_full_path(full_path):
-    """Most ticks run in the ball-only world and change no contact, pocket or proximity outcome;
-    the ball's state differs by float round-off only, from its first hand-back to the main world
-    on (PyBullet reports the orientation through a rotation matrix). Until then everything,
-    perception included, is bit-identical. (Afterwards a sight line grazing the frame of a
-    touching ball can flip a frame's occlusion: perception may differ from there on.)"""
+    """Most ticks run off the main world and change no contact, pocket or proximity outcome;
+    the ball's state differs by float round-off only, from the first free tick on (the compiled
+    flight is PyBullet's update to round-off; a hand-back rounds the orientation through a
+    rotation matrix). Until then everything, perception included, is bit-identical.
+    (Afterwards a sight line grazing the frame of a touching ball can flip a frame's occlusion:
+    perception may differ from there on.)"""
     fast = run_ticks(SimConfig(fast_flight=True), THROWS)
     for (flags0, truth0, seen0, _, free0), (flags1, truth1, seen1, _, free1) in zip(full_path, fast):
         assert not any(free0) and sum(free1) > 60
         assert flags1 == flags0
         assert np.max(np.abs(truth1[:, :3] - truth0[:, :3])) < 1e-12  # ball position, m
         assert np.allclose(truth1, truth0, rtol=0.0, atol=1e-9)
-        handback = free1.index(False)  # the first full tick: the ball back in the main world
-        assert handback > 30
-        np.testing.assert_array_equal(truth1[:handback], truth0[:handback])
-        np.testing.assert_array_equal(seen1[:handback], seen0[:handback])
+        first_free = free1.index(True)
+        np.testing.assert_array_equal(truth1[:first_free], truth0[:first_free])
+        np.testing.assert_array_equal(seen1[:first_free], seen0[:first_free])
+
+
+def test_compiled_flight_is_pybullets_update_to_round_off():
+    """sim.compiled.fly_ball against PyBullet's own stepping of the ball (aerodynamic force
+    applied each step, spin, a turned start orientation), 0.8 s in control ticks of 8 steps:
+    position, velocity, orientation (up to the quaternion's sign) and spin agree to round-off."""
+    from sim.compiled import fly_ball
+
+    backend = PyBulletBackend(SimConfig(fast_flight=True, drag_scale=1.3), robot=ROBOT)
+    try:
+        backend.reset(THROWS[0])
+        client, ball = backend._free_client, backend._free_ball
+        start = [0.0, 0.0, 2.5, 0.1, 0.2, 0.3, math.sqrt(0.86), -5.0, 0.3, 2.0, 5.0, -30.0, 10.0]
+        p.resetBasePositionAndOrientation(ball, start[0:3], start[3:7], physicsClientId=client)
+        p.resetBaseVelocity(ball, start[7:10], start[10:13], physicsClientId=client)
+        state, out, world = np.array(start), np.zeros((8, 13)), backend.world_ball
+        worst = np.zeros(4)
+        for _ in range(60):
+            for _ in range(8):
+                v, w = p.getBaseVelocity(ball, physicsClientId=client)
+                x, _ = p.getBasePositionAndOrientation(ball, physicsClientId=client)
+                p.applyExternalForce(ball, -1, backend._aero_force(v, w), x, p.WORLD_FRAME, physicsClientId=client)
+                p.stepSimulation(physicsClientId=client)
+            fly_ball(state, 8, backend.dt, -9.81, world.mass_kg, backend._aero_q, world.drag_coefficient,
+                     world.lift_scale, world.radius_m, 1.3, out)
+            np.testing.assert_array_equal(out[-1], state)
+            x, o = (np.array(a) for a in p.getBasePositionAndOrientation(ball, physicsClientId=client))
+            v, w = (np.array(a) for a in p.getBaseVelocity(ball, physicsClientId=client))
+            worst = np.maximum(worst, [np.abs(x - state[0:3]).max(), np.abs(v - state[7:10]).max(),
+                                       min(np.abs(o - state[3:7]).max(), np.abs(o + state[3:7]).max()),
+                                       np.abs(w - state[10:13]).max()])
+        assert state[2] < 1.0 and np.abs(state[0:3] - start[0:3]).max() > 3.0  # it flew
+        assert worst[0] < 1e-13 and worst[1] < 1e-13 and worst[2] < 1e-13 and worst[3] < 1e-12, worst
+    finally:
+        backend.close()
 
 
 def test_reused_world_is_bit_identical_to_a_rebuilt_one(full_path):
@@ -151,8 +186,9 @@ def test_link_levers_bound_every_collision_point_speed():
 
 def test_sight_probe_clears_only_lines_that_miss_the_robot():
     """Where the capsule probe calls both cameras' sight lines to a point clear, PyBullet's ray
-    casts from the cameras to that point hit no part of the robot (arm poses and points drawn at
-    random around the head); the probe is not vacuous."""
+    casts from the cameras to that point (with the occlusion rays' mask: the mesh pocket's
+    bucket is no occluder) hit no part of the robot (arm poses and points drawn at random around
+    the head); the probe is not vacuous."""
     backend = PyBulletBackend(SimConfig(fast_flight=True), robot=ROBOT)
     rng = np.random.default_rng(6)
     clear = blocked = 0
@@ -165,13 +201,15 @@ def test_sight_probe_clears_only_lines_that_miss_the_robot():
                                        physicsClientId=c)
             backend._arm_posed_t = backend.t - backend.dt  # posed now: no motion allowance
             backend._arm_boxes = None
-            backend._tick_speeds = [0.0] * 7
+            backend._tick_speeds = np.zeros(7)
             head = ROBOT.fk(q)[0]
             for point in head + rng.normal(0.0, 0.5, (25, 3)):
                 target = point.tolist()
-                hits = p.rayTestBatch(backend._cam_list, [target] * 2, physicsClientId=c)
+                # the occlusion rays' mask: with the mesh pocket the head link's bucket is no occluder
+                hits = p.rayTestBatch(backend._cam_list, [target] * 2, collisionFilterMask=OCCLUSION_RAY_MASK,
+                                      physicsClientId=c)
                 robot_hit = any(h[0] == backend._robot_id for h in hits)
-                if backend._sight_surely_clear(target):
+                if backend._sight_surely_clear(point):
                     clear += 1
                     assert not robot_hit
                 blocked += robot_hit
@@ -183,7 +221,7 @@ def test_sight_probe_clears_only_lines_that_miss_the_robot():
 def test_box_helpers_agree_with_sampling():
     """The slab test never calls a segment clear that passes through the grown box, and the
     point-box distance is that of the nearest box point (sampled segments and clamped points)."""
-    from sim.backend import _box_distance, _segment_misses_box
+    from sim.compiled import box_distance, segment_misses_box
 
     rng = np.random.default_rng(8)
     lo, hi = np.array([-0.2, -0.1, 0.5]), np.array([0.3, 0.4, 1.2])
@@ -193,11 +231,38 @@ def test_box_helpers_agree_with_sampling():
         margin = float(rng.uniform(0.0, 0.2))
         points = a + np.linspace(0.0, 1.0, 400)[:, None] * (b - a)
         inside = np.any(np.all((points >= lo - margin) & (points <= hi + margin), axis=1))
-        if _segment_misses_box(a.tolist(), b.tolist(), lo.tolist(), hi.tolist(), margin):
+        if segment_misses_box(a, b, lo, hi, margin):
             misses += 1
             assert not inside
         else:
             hits += 1
-        d = _box_distance(a.tolist(), lo.tolist(), hi.tolist())
+        d = box_distance(a, lo, hi)
         assert d == pytest.approx(float(np.linalg.norm(a - np.clip(a, lo, hi))), abs=1e-12)
     assert misses > 300 and hits > 300
+
+
+def test_free_gate_box_holds_every_ball_the_mesh_can_touch():
+    """Every ball centre (head frame) at which the mesh starts to push the ball, from the front
+    or from behind (sim.net.integrate_contact over a vanishing step, with the side the pocket
+    gives a ball not in contact: sim.net.front_side), lies inside the free-ball gate's box, and
+    so do the proximity sensor's and the pocket's volumes; the box is not vacuous (the opening,
+    a few cm either side of the mesh)."""
+    from sim.backend import _free_gate_box
+    from sim.net import NetConfig, front_side, integrate_contact, load_pocket_geometry, touch_box
+
+    geom, net = load_pocket_geometry(ROBOT.urdf_path, ROBOT.yaml_path), NetConfig()
+    r = LACROSSE.radius_m
+    lo, hi = _free_gate_box(touch_box(geom, r), (np.zeros(3), np.eye(3)), ROBOT.proximity_volume, ROBOT.pocket_volume)
+    for v_lo, v_hi in (ROBOT.proximity_volume, ROBOT.pocket_volume):
+        assert np.all(lo <= v_lo) and np.all(v_hi <= hi)
+    assert hi[1] - lo[1] < 0.15 and np.all(hi[[0, 2]] - lo[[0, 2]] < 0.3)
+    rng = np.random.default_rng(3)
+    touched = {1: 0, -1: 0}
+    zero = (0.0, 0.0, 0.0)
+    for point in rng.uniform(lo - 0.05, hi + 0.05, (40000, 3)):
+        at = tuple(point.tolist())
+        side = front_side(at, geom)
+        if integrate_contact(at, zero, zero, zero, zero, side, 1e-9, 1, geom, net, LACROSSE.mass_kg, r).touched:
+            touched[side] += 1
+            assert np.all(point >= lo) and np.all(point <= hi), (point, side)
+    assert touched[1] > 300 and touched[-1] > 300, touched
