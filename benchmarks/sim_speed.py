@@ -12,13 +12,14 @@ dedicated core gives, less sensitive to other load on a shared machine), ``steps
 episode runs first, untimed (the compiled servo kernels load on their first call).
 
 Every run measures this tree's three paths (``PATHS``) in each of ``--rounds`` fresh processes,
-episode by episode interleaved, so that each sees the same machine load: ``fast_flight`` (the
-opt-in ``backend.fast_flight=true``: the ball stepped alone while it surely cannot reach the robot,
-the world reset instead of reloaded), ``default`` (the backend's defaults: ``reuse_world`` on,
-``fast_flight`` off) and ``old_path`` (both off). The top-level figures are the ``fast_flight``
-path's; ``speedup_over_old_path`` is the ratio of the medians, ``paired_speedup_over_old_path``
-the median of the per-episode ratios (the figure least disturbed by other load on a shared
-machine), and the same for ``default``.
+episode by episode interleaved, so that each sees the same machine load, each path's switches
+set explicitly (so a baseline tree runs the same paths whatever its defaults): ``fast_flight``
+(``backend.fast_flight=true``, the default since session 6: the ball stepped alone while it surely
+cannot reach the robot, the world reset instead of reloaded), ``full_step`` (``fast_flight`` off,
+``reuse_world`` on: the default before) and ``old_path`` (both off). The top-level figures are the
+``fast_flight`` path's; ``speedup_over_old_path`` is the ratio of the medians,
+``paired_speedup_over_old_path`` the median of the per-episode ratios (the figure least disturbed
+by other load on a shared machine), and the same for ``full_step``.
 
 ``--baseline REV`` measures commit ``REV`` too (a temporary ``git worktree``; this script run
 with that tree first on ``PYTHONPATH``, the same three paths), alternating current and baseline
@@ -62,9 +63,10 @@ def fixed_trajectory(robot, k: int) -> Command:
     return Command(q=q, qd=qd)
 
 
-FAST_PATH = {"fast_flight": True, "reuse_world": True}  # backend.fast_flight=true (opt-in)
-OLD_PATH = {"fast_flight": False, "reuse_world": False}  # the backend's full path
-PATHS = {"fast_flight": FAST_PATH, "default": {}, "old_path": OLD_PATH}  # name -> SimConfig keys
+FAST_PATH = {"fast_flight": True, "reuse_world": True}  # the backend's default (session 6 on)
+FULL_STEP = {"fast_flight": False, "reuse_world": True}  # every tick in the main world (the default before)
+OLD_PATH = {"fast_flight": False, "reuse_world": False}  # the full path, the world reloaded per trial
+PATHS = {"fast_flight": FAST_PATH, "full_step": FULL_STEP, "old_path": OLD_PATH}  # name -> SimConfig keys
 
 
 def measure(episodes: int, physics_rate: float, solver_iterations: int | None, profiler=None,
@@ -188,8 +190,8 @@ def main() -> None:
                          "by own and by cumulative time instead of writing results")
     ap.add_argument("--old-path", action="store_true",
                     help="with --profile: profile the old path (backend.fast_flight=false, reuse_world=false)")
-    ap.add_argument("--default-path", action="store_true",
-                    help="with --profile: profile the default path (reuse_world on, fast_flight off)")
+    ap.add_argument("--full-step", action="store_true",
+                    help="with --profile: profile the full-step path (reuse_world on, fast_flight off)")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
@@ -207,7 +209,7 @@ def main() -> None:
         profiler = cProfile.Profile(time.process_time)
         measure(args.episodes, args.physics_rate, args.solver_iterations, profiler,
                 sides={"old_path": OLD_PATH} if args.old_path else
-                {"default": {}} if args.default_path else {"fast_flight": FAST_PATH})
+                {"full_step": FULL_STEP} if args.full_step else {"fast_flight": FAST_PATH})
         for key in ("tottime", "cumulative"):
             pstats.Stats(profiler).sort_stats(key).print_stats(args.profile)
         return
@@ -263,7 +265,7 @@ def main() -> None:
     result = {
         **{k: v for k, v in current["fast_flight"].items() if k != "config"},
         **facts,
-        "headline_path": "fast_flight (backend.fast_flight=true, opt-in)",
+        "headline_path": "fast_flight (backend.fast_flight=true, the default)",
         "timing_basis": "real_time_factor: simulated s per wall s; real_time_factor_cpu: per CPU s of the "
                         "benchmark process (pinned to one core); medians over rounds of per-round medians",
         "paths": current,

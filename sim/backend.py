@@ -120,10 +120,11 @@ class SimConfig:
     # world near the floor) and pose the arm in the main world only where something reads it
     # (occlusion ray casts at camera frames).
     # reuse_world: reset the loaded world between trials instead of reloading it.
-    # fast_flight is opt-in: faster (sim_speed.json), every outcome the same in the equivalence
-    # sweeps, but the ball's state differs by float round-off, so records are not bit-identical
-    # to the full path's (the committed studies ran the full path). reuse_world is bit-identical: on.
-    fast_flight: bool = False
+    # fast_flight is on: 1.8x faster than the full step (sim_speed.json); the ball's state differs
+    # from the full path's by float round-off (~1e-13 m), every outcome the same (900 paired study
+    # trials, sim and sim_shifted, 0 flips; sim_equivalence.py); the committed study's records were
+    # made with fast_flight=false. reuse_world is bit-identical: on.
+    fast_flight: bool = True
     reuse_world: bool = True
 
     def __post_init__(self) -> None:

@@ -18,8 +18,8 @@ name: sim
 #   pocket_friction, rolling_friction, arm_restitution
 #   solver_iterations       Bullet's constraint solver iterations per step
 #   drag_scale              x the aerodynamic force (sim_shifted changes it)
-#   fast_flight             opt-in speed path (servo arm): the ball stepped in a ball-only world while it surely
-#                           cannot reach the robot; 1.27x faster, the same outcomes, floats not bit-identical
+#   fast_flight             speed path (servo arm, on): the ball stepped without the robot's world while it surely
+#                           cannot reach the robot; ~1.8x faster, the same outcomes, floats differ at round-off
 #   reuse_world             reset the loaded world between trials instead of reloading it (bit-identical; on)
 # perception (sim/stereo.py):
 #   perfect                 true: the estimate is the ground truth (debugging)
