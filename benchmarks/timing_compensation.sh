@@ -13,10 +13,14 @@
 #   command_lead_s 0.02  : 93 % / 84.8 %
 #   command_lead_s 0.04  : 94 % / 94.9 %
 #   command_lead_s 0.06  : 71 % / 97.0 %
+# Across the 40-80 ms EGM users report (the third sweep, uncompensated, 2026-12-15, 100 throws; mechanical / lobs %):
+#   dead_time_s 0.04 93 / 84.8, 0.05 86 / 81.8, (0.06: 75 / 79.8 above), 0.07 69 / 77.8, 0.08 61 / 79.8
+# Every point on one map with the real cell's target: python benchmarks/calibration_map.py <sweeps> (docs/calibration).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 N=${1:-100}
 COMMON="controller=sqp thrower=mechanical,hand_lob backend=sim_shifted controller.latency_mode=paper
-        loop.latency_mode=modelled progress=false trials=$N seed=101 sweep_name=timing_compensation"
-python -m harness -m $COMMON controller.command_lead_s=0,0.02,0.04,0.06
-python -m harness -m $COMMON backend.perception.image_width_px=0 backend.perception.image_height_px=0
+        loop.latency_mode=modelled progress=false trials=$N seed=101"
+python -m harness -m $COMMON sweep_name=timing_compensation controller.command_lead_s=0,0.02,0.04,0.06
+python -m harness -m $COMMON sweep_name=timing_compensation backend.perception.image_width_px=0 backend.perception.image_height_px=0
+python -m harness -m $COMMON backend.actuator.dead_time_s=0.04,0.05,0.07,0.08 sweep_name=timing_compensation_dead_time
