@@ -7,7 +7,9 @@
 # stereo rig's noise went from an undocumented 2x to the documented 0.5 px (parameters.md) and
 # the perception / joint-data latency to the paper's ~5 ms, which moved SQP's mechanical rate from
 # 54 % to 78 % (hand lobs 80 %); nothing is set per thrower condition. What each difference from sim
-# costs SQP: README "Results" (benchmarks/shifted_ablation.sh).
+# costs SQP: README "Results" (benchmarks/shifted_ablation.sh). It does not reach the paper's real
+# figures (SQP mechanical 80-85 %, hand lobs 68.9 %) and no documented value does: every probed
+# world is on docs/calibration/calibration_map.png (benchmarks/calibration_map.py).
 # Use: python -m harness controller=bgs backend=sim_shifted
 defaults:
   - /_schema/backend/sim@_here_
