@@ -76,5 +76,6 @@ name: sim
 #   rolling_resistance      ~ sqrt(sinkage / diameter) for a ball sunk ~0.7 mm in a soft bed (assumption)
 #   spin_damping_n_m_s      regularisation of the rolling resistance, time constant ~6 ms (numerical)
 #   frame_restitution       moulded nylon frame: a bit below the ball's 0.77-0.84 on concrete (assumption)
-#   frame_friction          rubber on smooth moulded plastic (assumption)
+#   frame_friction          the frame link's coefficient (assumption: rubber on smooth moulded plastic); PyBullet multiplies
+#                           it by the ball's 0.8, so the ball-frame pair has 0.8 x this (0.4 at the default 0.5)
 #   substep_hz              internal rate of the mesh contact: restitution within 0.6 % at 600 / 1200 / 2400 Hz

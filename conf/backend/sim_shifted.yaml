@@ -76,5 +76,5 @@ net:
   rolling_resistance: 0.1         # ~ sqrt(sinkage / diameter) for a ball sunk ~0.7 mm in a soft bed (assumption)
   spin_damping_n_m_s: 0.01        # regularisation of the rolling resistance, time constant ~6 ms (numerical)
   frame_restitution: 0.7          # moulded nylon frame: a bit below the ball's 0.77-0.84 on concrete (assumption)
-  frame_friction: 0.5             # rubber on smooth moulded plastic (assumption)
+  frame_friction: 0.5             # the frame link's (assumption); the ball-frame pair: x the ball's 0.8 = 0.4
   substep_hz: 4800.0              # internal rate of the mesh contact: restitution within 0.6 % at 600 / 1200 / 2400 Hz
