@@ -15,16 +15,18 @@ field that differs is also reported with its largest relative difference.
 Exit code 0 when every compared value is identical, 1 otherwise.
 
 ``--traces N`` adds both trees' per-tick observation traces (``TRACES``: N mechanical and N lob
-throws, 140 ticks each, under five configurations -- the default, ``fast_flight``, the old path,
+throws, 140 ticks each, under five configurations -- the full step, ``fast_flight``, the old path,
 sensors on the servo's tick grid with jittered / dropped / outlier frames, PD motors with the
 rigid pocket and ideal sensors -- each with a fixed joint sweep and with commands computed from
 the observations), compared bit for bit tick by tick, with the diagnostics per episode.
 
-``--current-overrides KEY=VALUE ...`` runs the current tree with those Hydra overrides (e.g.
-``backend.fast_flight=true``): an opt-in path's records against the baseline's defaults.
+Records are compared on the full step (``backend.fast_flight=false`` in both trees, the path that
+stays bit-identical; ``fast_flight``, the default since session 6, differs from it by float
+round-off). ``--current-overrides KEY=VALUE ...`` runs the current tree with those Hydra overrides
+(e.g. ``backend.fast_flight=true``: the default path's records against the baseline's full step).
 
 ``--ball-paths N`` adds, in the current tree, the ``fast_flight`` path (``backend.fast_flight=true``)
-and the default path (``reuse_world`` on) each against the old one (both off) on the speed
+and the full step (``reuse_world`` on) each against the old one (both off) on the speed
 benchmark's fixed joint sweep (``benchmarks/sim_speed.py``, N throws, 1.6 s each): per tick the
 ball's position and velocity, the contact and pocket flags and the perception counters (the
 commands do not depend on what either path observes, so the ball's state is compared on one and
@@ -56,6 +58,8 @@ JOBS = (
 def run_tree(tree: Path, out: Path, trials: int, seed: int, throwers: str,
              overrides: tuple[str, ...] = ()) -> tuple[list[dict], float]:
     env = dict(os.environ, PYTHONPATH=str(tree), JAX_PLATFORMS="cpu")
+    if not any(o.startswith("backend.fast_flight=") for o in overrides):
+        overrides = ("backend.fast_flight=false", *overrides)  # the full step: the bit-identity reference
     t0 = time.perf_counter()
     for controller, extra in JOBS:
         cmd = [sys.executable, "-m", "harness", "-m", f"controller={controller}", f"thrower={throwers}",
@@ -97,7 +101,7 @@ def run(cfg):
     return out
 old = run(SimConfig(fast_flight=False, reuse_world=False))
 out = {}
-for name, cfg in (("fast_flight", SimConfig(fast_flight=True)), ("default", SimConfig())):
+for name, cfg in (("fast_flight", SimConfig(fast_flight=True)), ("full_step", SimConfig(fast_flight=False))):
     episodes = out[name] = []
     for (r0, f0, p0, _), (r1, f1, p1, free) in zip(old, run(cfg)):
         same = np.all(r0 == r1, axis=1)
@@ -148,7 +152,7 @@ n = int(sys.argv[2])
 throws = (make_ledger(ThrowerConfig(), 0, n, robot.workspace(), LACROSSE)
           + make_ledger(ThrowerConfig(name="lob", speed_mps=3.0, elevation_deg=60.0), 1, n, robot.workspace(), LACROSSE))
 CONFIGS = {
-    "default": SimConfig(), "fast_flight": SimConfig(fast_flight=True),
+    "full_step": SimConfig(fast_flight=False), "fast_flight": SimConfig(fast_flight=True),
     "old_path": SimConfig(fast_flight=False, reuse_world=False),
     "sensor_grid": SimConfig(joint_sensor=JointSensorConfig(random_phase=False, period_s=0.002),
                              perception=PerceptionConfig(random_phase=True, latency_jitter_s=0.01, dropout_prob=0.05,
