@@ -398,11 +398,11 @@ def _spin(cfg: ThrowerConfig, dirn: np.ndarray, n_rate: float, n_roll: float) ->
 
 
 def _replayed_release(
-    cfg: ThrowerConfig, rng: np.random.Generator, trial: int
+    cfg: ThrowerConfig, rng: np.random.Generator, trial: int, rec
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """Release ``trial`` of ``cfg.replay_path``; its spin, when the recording has none, drawn from
-    ``cfg``'s spin distribution with ``rng`` (the same variates :func:`sample_release` uses)."""
-    rec = cfg.recorded()
+    """Release ``trial`` of ``rec`` (``cfg.recorded()``); its spin, when the recording has none,
+    drawn from ``cfg``'s spin distribution with ``rng`` (the same variates :func:`sample_release`
+    uses)."""
     if not 0 <= trial < rec.count:
         raise ValueError(f"thrower.replay_path holds {rec.count} releases; trial {trial} is beyond them")
     rng.random(_N_UNIFORM)
@@ -549,8 +549,9 @@ def make_ledger(
     if isinstance(n_trials, bool) or not isinstance(n_trials, (int, np.integer)) or n_trials < 0:
         raise ValueError(f"n_trials must be a non-negative integer, got {n_trials!r}")
     trials = range(int(start), int(start) + int(n_trials))
-    draw = _replayed_release if cfg.replay_path else (lambda c, rng, _t: sample_release(c, rng))
-    releases = [draw(cfg, throw_rng(seed, cfg.name, t), t) for t in trials]
+    rec = cfg.recorded()  # None unless replaying: loaded once per ledger
+    releases = [_replayed_release(cfg, throw_rng(seed, cfg.name, t), t, rec) if rec is not None
+                else sample_release(cfg, throw_rng(seed, cfg.name, t)) for t in trials]
     out: list[ThrowSpec] = []
     for c in range(0, len(releases), _CHUNK):
         chunk = releases[c : c + _CHUNK]
