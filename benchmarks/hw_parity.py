@@ -29,10 +29,11 @@ feedback carries sim's joint-sensor latency (``--feedback-latency sim``). Both s
 catch with their proximity sensor (``loop.catch_source=proximity``) and save trajectories.
 Both heads have sim's rigid frame (the URDF's ``lacrosse_frame`` boxes, sim's
 ``net.frame_restitution`` / ``frame_friction``), so a ball that strikes the rim is deflected
-on both. What stays different is listed in docs/hardware.md (the pocket above all: the
-emulator's is kinematic, sim's the compliant mesh; the fair comparison is therefore the
-emulator's catch against sim's *entered the pocket*, with the mesh's bounce-outs and drops
-reported apart).
+on both, and both pockets are sim's compliant mesh (:mod:`harness.pocket_contact`, the emulator
+told every ``backend.net`` value as ``backend.emulator.mesh``), so a catch is a catch on both:
+the ball held, bounced out or dropped by the same law. What stays different is listed in
+docs/hardware.md. ``--hw-set backend.emulator.pocket_model=kinematic`` runs the first emulated
+pocket (a ball that enters the volume is kept; compare it with sim's *entered*).
 
 Each job is ``<out>/<backend>/<controller>/dead<ms>/`` with the job override
 ``parity.dead_time_s`` (the one label both backends share, so ``python -m reports`` puts the
@@ -137,6 +138,8 @@ def job_overrides(backend: str, dead_time_s: float, sim_backend: dict, noise_fre
             # the head's rigid frame as sim's: the same URDF boxes, sim's frame material
             f"backend.emulator.frame_restitution={net['frame_restitution']}",
             f"backend.emulator.frame_friction={net['frame_friction']}",
+            # the pocket as sim's: its compliant mesh law with sim's material (every backend.net key)
+            *(f"backend.emulator.mesh.{k}={v}" for k, v in net.items()),
             *(stereo_tracker_overrides(sim_backend["perception"]) if tracker == "stereo" else []),
             "backend.home_speed_scale=0.5",  # homing between trials only; the trial is unchanged
             *(NOISE_FREE[tracker] if noise_free else [])]

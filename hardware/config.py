@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
+from harness.pocket_contact import NetConfig
 from harness.validation import require_choice, require_range
 
 
@@ -216,6 +218,16 @@ class StereoRigConfig(_Validated):
 
 
 TRACKER_MODELS = ("isotropic", "stereo")
+POCKET_MODELS = ("mesh", "kinematic")
+
+
+@dataclass(frozen=True)
+class EmulatedMeshConfig(NetConfig):
+    """``backend.emulator.mesh``: sim's ``backend.net`` material for the emulated pocket
+    (:mod:`harness.pocket_contact`; hw_parity.py copies sim's values in). Its ``model`` and
+    ``frame_*`` keys are unused here: the frame is ``emulator.frame_restitution`` / ``frame_friction``."""
+
+    KEY: ClassVar[str] = "backend.emulator.mesh"
 
 
 @dataclass(frozen=True)
@@ -252,6 +264,11 @@ class EmulatorConfig(_Validated):
     frame_contact: bool = True
     frame_restitution: float = 0.7  # as sim's backend.net.frame_restitution
     frame_friction: float = 0.5  # as sim's backend.net.frame_friction
+    # the pocket: "mesh", sim's compliant mesh (harness.pocket_contact with ``mesh``'s material):
+    # the ball is held, bounces out or drops as on sim; "kinematic": a ball whose centre enters
+    # robot.pocket_volume rides with the head (the first emulated pocket, sessions 3-6)
+    pocket_model: str = "mesh"
+    mesh: EmulatedMeshConfig = field(default_factory=EmulatedMeshConfig)
 
     def validate(self) -> None:
         _check_range("emulator.dead_time_s", self.dead_time_s, 0.0, 0.5)
@@ -276,6 +293,7 @@ class EmulatorConfig(_Validated):
             raise ValueError(f"backend.emulator.frame_contact must be a bool, got {self.frame_contact!r}")
         _check_range("emulator.frame_restitution", self.frame_restitution, 0.0, 1.0)
         _check_range("emulator.frame_friction", self.frame_friction, 0.0, 2.0)
+        require_choice("backend.emulator.pocket_model", self.pocket_model, POCKET_MODELS)
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """The emulated world's rigid frame (hardware/emulate/world.py): a ball aimed at the rim is
-deflected and never reaches the pocket volume (the frameless pocket caught the same ball), a
+deflected and never reaches the pocket volume (the frameless kinematic pocket caught the same ball), a
 ball aimed at the pocket's centre still enters, a moving frame hits a ball with its own speed."""
 
 import numpy as np
@@ -38,7 +38,7 @@ def test_a_ball_on_the_rim_is_deflected_and_never_reaches_the_pocket(head):
     """Centre 10 mm inside the scoop's inner face: the frameless pocket takes it; the frame
     (scoop edge, y = 0) throws it back before its centre reaches the volume (y > -5 mm)."""
     aim, v = [0.115, -0.1, 0.0], [0.0, SPEED, 0.0]  # 20 ms out (head x points down: 2 mm of drop)
-    frameless = World(BallParams(), frame_contact=False)
+    frameless = World(BallParams(), frame_contact=False, pocket_model="kinematic")
     _, entered = fly(frameless, head, aim, v)
     assert entered and frameless.caught_local is not None
     world = World(BallParams())
@@ -46,21 +46,23 @@ def test_a_ball_on_the_rim_is_deflected_and_never_reaches_the_pocket(head):
     v_after = head[1].T @ world.v  # ~20 ms after the hit: back out, off the edge toward the throat
     assert world.frame_hits >= 1 and v_after[1] < -0.5 * SPEED and v_after[0] < -0.3
     track, entered = fly(world, head, aim, v)
-    assert not entered and world.caught_local is None and world.frame_hits >= 1
+    assert not entered and world.frame_hits >= 1 and world.mesh.contact_steps == 0
     assert track[:, 1].max() < -0.005  # never past the volume's front face
 
 
 def test_a_ball_on_the_sidewall_is_deflected(head):
     world = World(BallParams())
     _, entered = fly(world, head, [0.0, -0.1, 0.086], [0.0, SPEED, 0.0])  # straight onto the left sidewall
-    assert not entered and world.caught_local is None and world.frame_hits >= 1
+    assert not entered and world.frame_hits >= 1 and world.mesh.contact_steps == 0
     assert (head[1].T @ world.v)[1] == pytest.approx(-0.7 * SPEED, abs=0.1)  # frame_restitution 0.7
 
 
-def test_a_ball_at_the_pocket_centre_still_enters(head):
-    world = World(BallParams())
+@pytest.mark.parametrize("pocket_model", ["mesh", "kinematic"])
+def test_a_ball_at_the_pocket_centre_still_enters(head, pocket_model):
+    world = World(BallParams(), pocket_model=pocket_model)
     _, entered = fly(world, head, [0.0, -0.1, 0.0], [0.0, SPEED, 0.0])
-    assert entered and world.caught_local is not None and world.frame_hits == 0
+    assert entered and world.frame_hits == 0
+    assert (world.caught_local is not None) if pocket_model == "kinematic" else world.mesh.contact_steps > 0
 
 
 def test_a_moving_frame_hits_the_ball_with_its_speed(head):

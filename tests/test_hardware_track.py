@@ -20,11 +20,11 @@ def head():
     return robot.fk(robot.home)
 
 
-def observed(head, start_local, hidden=(np.inf, np.inf), frame_contact=True):
+def observed(head, start_local, hidden=(np.inf, np.inf), frame_contact=True, pocket_model="mesh"):
     """The world's ball from ``start_local`` (head frame) at 5 m/s into the mouth, a still head:
     detections every 8 ms except in ``hidden`` (trial time, s), and the 75 Hz head samples."""
     hp, hr = head
-    world = World(BallParams(), frame_contact=frame_contact)
+    world = World(BallParams(), frame_contact=frame_contact, pocket_model=pocket_model)
     world.release(0.0, hp + hr @ np.asarray(start_local), hr @ np.array([0.0, 5.0, 0.0]), np.zeros(3))
     det_t, det_p = [], []
     for k in range(1, 125):
@@ -53,7 +53,7 @@ def test_a_ball_beside_the_head_flies_on(head):
 
 
 def test_the_sensor_decides_a_ball_that_reached_the_pocket(head):
-    *track, world = observed(head, [0.0, -0.2, 0.0])
+    *track, world = observed(head, [0.0, -0.2, 0.0], pocket_model="kinematic")
     assert world.caught_local is not None
     assert track_at_head(*track, sensor_saw_ball=True).struck_head is False
 

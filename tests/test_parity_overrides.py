@@ -1,6 +1,6 @@
 """benchmarks/hw_parity.py tells the emulator sim's composed perception and joint-sensor latency:
 the hardware job's composed config carries sim's rig, frame rate, latency, dropouts and outliers
-(common random numbers need them equal) and sim's frame material, and what the emulator cannot
+(common random numbers need them equal), sim's frame material and mesh pocket, and what the emulator cannot
 mirror is refused."""
 
 from __future__ import annotations
@@ -43,6 +43,11 @@ def test_the_emulated_tracker_gets_sims_rig(parity):
     assert hw.feedback_latency_s == sim["joint_sensor"]["latency_s"] == 0.005
     assert hw.frame_contact and (hw.frame_restitution, hw.frame_friction) == (
         sim["net"]["frame_restitution"], sim["net"]["frame_friction"])
+    assert hw.pocket_model == "mesh" and OmegaConf.to_container(hw.mesh) == sim["net"]
+    stiff = OmegaConf.to_container(compose(config_name="config", overrides=[
+        "backend=sim", "backend.net.stiffness_n_per_m=9000"]).backend)
+    assert compose(config_name="config", overrides=parity.job_overrides(
+        "hardware", 0.0, stiff)).backend.emulator.mesh.stiffness_n_per_m == 9000
     iso = compose(config_name="config", overrides=parity.job_overrides(
         "hardware", 0.0, sim, tracker="isotropic", feedback_latency="0")).backend.emulator
     assert iso.tracker_model == "isotropic" and iso.feedback_latency_s == 0.0

@@ -99,6 +99,7 @@ class EmulatedCell:
             "model": cfg.tracker_model, "stereo": dataclasses.asdict(cfg.stereo),
             "frame_contact": cfg.frame_contact, "frame_restitution": cfg.frame_restitution,
             "frame_friction": cfg.frame_friction,
+            "pocket_model": cfg.pocket_model, "mesh": dataclasses.asdict(cfg.mesh),
             "bus_addrs": [["127.0.0.1", self.sensor.ports["bus"]]],
         }, max_s))
         self.egm_cfg = {

@@ -8,9 +8,17 @@ boxes): a ball overlapping a box at the end of a step is pushed out along the co
 and its velocity relative to the frame's material point there (the head's motion over the
 step) is reflected, the normal part times ``frame_restitution``, the tangential part slowed by
 Coulomb friction (``frame_friction``, at most to a stop; spin left alone), so a ball that
-strikes the rim is deflected, as sim's PyBullet frame deflects it. Capture is kinematic:
-once the ball centre is in the pocket's volume (``robot.pocket_volume``, the geometry of sim's
-in-pocket flag) it rides with the head, settling to the volume's centre in ~50 ms. The thrower's
+strikes the rim is deflected, as sim's PyBullet frame deflects it. The pocket
+(``pocket_model``): ``mesh`` (default) is sim's compliant mesh, the same contact law
+(:func:`harness.pocket_contact.integrate_contact`, sim's ``backend.net`` material): while the
+ball centre is in the mesh's touch box, each step integrates it in the head frame at the step's
+start, translating at the head's point velocity over the step (from the FK poses at the step's
+two ends) with its rotation frozen, under gravity, the aerodynamic force at the step's start and
+the mesh force, as sim's PocketPhysics does per physics step; so the ball is held, bounces out
+or drops through as on sim, and the catch sensor sees where it is. ``kinematic`` (the first
+emulated pocket): once the ball centre is in the pocket's volume (``robot.pocket_volume``, the
+geometry of sim's in-pocket flag) it rides with the head, settling to the volume's centre in
+~50 ms. The thrower's
 ``arm`` (a new throw being set up) clears the ball of the previous throw, as the operator takes
 a caught ball out of the pocket. Camera frames on a ``tracker_rate_hz`` grid see the ball *at
 their mid-exposure stamp* (:meth:`World.state_at`: the state between two world steps, so a frame
@@ -34,16 +42,18 @@ OCCLUDED when the robot hid the ball, and frame 0 carries RELEASE whether or not
 from __future__ import annotations
 
 import heapq
+import math
 import time
 
 import numpy as np
 
-from harness.ball import STREAM_BALL_AERO, AeroVariation, BallParams, draw_trial_ball, rk4_step
-from harness.pocket_geometry import FrameBox, load_frame_boxes, sphere_box_contact
+from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball, rk4_step
+from harness.pocket_contact import NetConfig, contact_substeps, front_side, integrate_contact, touch_box
+from harness.pocket_geometry import FrameBox, PocketGeometry, load_frame_boxes, load_pocket_geometry, sphere_box_contact
 from harness.robot import load_robot
 from harness.throws import trial_rng
 
-from hardware.config import EmulatorConfig, StereoRigConfig
+from hardware.config import EmulatedMeshConfig, EmulatorConfig, StereoRigConfig
 from hardware.emulate import bus
 from hardware.emulate.occlusion import RobotOcclusion
 from hardware.emulate.stereo import StereoRig, draw_frame, perception_stream
@@ -68,16 +78,81 @@ def frame_rebound(v_rel: np.ndarray, normal: np.ndarray, restitution: float, fri
     return keep * tangential - restitution * vn * normal
 
 
+def rotation_rate(r0: np.ndarray, r1: np.ndarray, dt: float) -> np.ndarray:
+    """The constant angular velocity (3,) rad/s, world frame, that turns rotation ``r0`` (3, 3)
+    into ``r1`` in ``dt`` s: the axis-angle of r1 r0^T (angle < pi) over dt. Closed form, as
+    scipy's Rotation.from_matrix costs ~0.2 ms, a tenth of the real-time world step."""
+    d = r1 @ r0.T
+    skew = np.array([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]])  # 2 sin(angle) axis
+    angle = math.acos(min(1.0, max(-1.0, 0.5 * (d[0, 0] + d[1, 1] + d[2, 2] - 1.0))))
+    scale = 0.5 if angle < 1e-6 else 0.5 * angle / math.sin(angle)
+    return skew * (scale / dt)
+
+
+class MeshPocket:
+    """Sim's compliant mesh on the emulated head (module docstring): the contact law of
+    :mod:`harness.pocket_contact` stepped at the world's rate, with the side latched while in contact."""
+
+    def __init__(self, cfg: NetConfig, geom: PocketGeometry, mass: float, radius: float, dt: float):
+        self.cfg, self.geom, self.mass, self.radius, self.dt = cfg, geom, mass, radius, dt
+        self.n_sub = contact_substeps(cfg, mass, radius, dt)
+        lo, hi = touch_box(geom, radius)
+        self.box_lo, self.box_hi = np.asarray(lo), np.asarray(hi)
+        self.side = 1
+        self.in_contact = False
+        self.contact_steps = 0  # steps of this throw in which the mesh pushed
+        # compile (or load numba's cache) now, not at the first contact of a real-time throw
+        integrate_contact((0.0, geom.depth_m, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                          (0.0, 0.0, 0.0), 1, dt, self.n_sub, geom, cfg, mass, radius)
+
+    def new_throw(self) -> None:
+        self.side, self.in_contact, self.contact_steps = 1, False, 0
+
+    def step(self, p: np.ndarray, v: np.ndarray, spin: np.ndarray, aero_n: np.ndarray,
+             head_before: tuple[np.ndarray, np.ndarray], head_after: tuple[np.ndarray, np.ndarray], dt: float):
+        """The ball's (p, v, spin) (3,) world after ``dt`` against the mesh of the head that moves
+        from ``head_before`` to ``head_after`` (position (3,) m, rotation (3, 3)); None when the ball
+        stays clear of the mesh over the step (then it flies: the caller's free step).
+        ``aero_n``: the aerodynamic force (3,) N at the step's start."""
+        (h0, r0), (h1, r1) = head_before, head_after
+        local = r0.T @ (p - h0)
+        omega = rotation_rate(r0, r1, dt)
+        rel = p - h0
+        v_point = (h1 - h0) / dt + np.array([omega[1] * rel[2] - omega[2] * rel[1], omega[2] * rel[0] - omega[0] * rel[2],
+                                             omega[0] * rel[1] - omega[1] * rel[0]])  # the head's point at the ball
+        v_rel = v - v_point
+        accel = GRAVITY + aero_n / self.mass
+        if not self.in_contact:
+            self.side = front_side(tuple(local), self.geom)
+            travel = float(np.linalg.norm(v_rel)) * dt + float(np.linalg.norm(accel)) * dt * dt
+            gap = np.maximum(np.maximum(self.box_lo - local, 0.0), local - self.box_hi)
+            if float(np.linalg.norm(gap)) > travel + 1e-9:
+                return None
+        s = integrate_contact(tuple(local), tuple(r0.T @ v_rel), tuple(r0.T @ spin), tuple(r0.T @ omega),
+                              tuple(r0.T @ accel), self.side, dt, self.n_sub, self.geom, self.cfg, self.mass,
+                              self.radius)
+        self.in_contact = s.touched
+        if not s.touched:
+            return None
+        self.contact_steps += 1
+        return (p + v_point * dt + r0 @ (np.asarray(s.position) - local), v_point + r0 @ np.asarray(s.velocity),
+                r0 @ np.asarray(s.spin))
+
+
 class World:
     """Ball state in world coordinates at time ``t`` (pure stepping; times in s on CLOCK_MONOTONIC).
 
     ``frame_contact``: the head's rigid frame deflects the ball (module docstring) with
-    ``frame_restitution`` / ``frame_friction``; off, the frameless pocket of earlier sessions."""
+    ``frame_restitution`` / ``frame_friction``; off, the frameless pocket of earlier sessions.
+    ``pocket_model``: "mesh" (sim's mesh law with the material ``mesh``) | "kinematic"."""
 
     def __init__(self, ball: BallParams, t: float = 0.0, frame_contact: bool = _DEFAULTS.frame_contact,
                  frame_restitution: float = _DEFAULTS.frame_restitution,
-                 frame_friction: float = _DEFAULTS.frame_friction):
+                 frame_friction: float = _DEFAULTS.frame_friction,
+                 pocket_model: str = _DEFAULTS.pocket_model, mesh: NetConfig = _DEFAULTS.mesh):
         self.robot = load_robot()
+        self.mesh = MeshPocket(mesh, load_pocket_geometry(self.robot.urdf_path, self.robot.yaml_path), ball.mass_kg,
+                               ball.radius_m, WORLD_DT_S) if pocket_model == "mesh" else None
         self.frame: tuple[FrameBox, ...] = (load_frame_boxes(self.robot.urdf_path, self.robot.yaml_path)
                                             if frame_contact else ())
         self.frame_restitution, self.frame_friction = float(frame_restitution), float(frame_friction)
@@ -103,6 +178,8 @@ class World:
         self.p, self.v, self.spin = np.asarray(p, float), np.asarray(v, float), np.asarray(spin, float)
         self.flying, self.caught_local, self.release_t, self.t = True, None, t, t
         self.frame_hits = 0
+        if self.mesh is not None:
+            self.mesh.new_throw()
 
     def clear(self) -> None:
         """No ball (a caught one taken out of the pocket before the next throw)."""
@@ -134,7 +211,14 @@ class World:
             self.v = (new_p - self.p) / dt
             self.p = new_p
             return
-        self.p, self.v = rk4_step(self.p, self.v, self.spin, dt, self.ball)
+        held = None
+        if self.mesh is not None and head_pos is not None and head_before is not None:
+            held = self.mesh.step(self.p, self.v, self.spin, np.asarray(aero_force_point(self.v, self.spin, self.ball)),
+                                  head_before, self._head_before, dt)
+        if held is None:
+            self.p, self.v = rk4_step(self.p, self.v, self.spin, dt, self.ball)
+        else:
+            self.p, self.v, self.spin = held
         if self.p[2] <= self.ball.radius_m:
             self.p[2] = self.ball.radius_m
             self.v = np.zeros(3)
@@ -142,7 +226,7 @@ class World:
             return
         if head_pos is not None and self.frame:
             self._strike_frame(head_pos, head_rot, head_before, dt)
-        if head_pos is not None and self.robot.in_pocket(self.p, head_pos, head_rot):
+        if self.mesh is None and head_pos is not None and self.robot.in_pocket(self.p, head_pos, head_rot):
             self.caught_local = head_rot.T @ (self.p - head_pos)
 
     def _strike_frame(self, head_pos: np.ndarray, head_rot: np.ndarray,
@@ -254,7 +338,9 @@ class StereoTracker:
 
 def main(cfg: dict) -> None:
     life = bus.Lifetime(cfg.get("max_s", 600.0), cfg.get("parent_pid"))
-    frame = {k: cfg[k] for k in ("frame_contact", "frame_restitution", "frame_friction") if k in cfg}
+    frame = {k: cfg[k] for k in ("frame_contact", "frame_restitution", "frame_friction", "pocket_model") if k in cfg}
+    if "mesh" in cfg:
+        frame["mesh"] = EmulatedMeshConfig(**cfg["mesh"])
     world = World(ball_from_json(cfg.get("ball", {})), t=time.monotonic(), **frame)
     rng = np.random.default_rng(cfg.get("seed", 0))
     stereo = StereoTracker(world.robot, cfg) if cfg.get("model", "isotropic") == "stereo" else None
