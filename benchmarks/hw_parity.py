@@ -274,15 +274,27 @@ def frame_replay(sim_root: Path, trials) -> dict:
     volume (sim: its contact flags; emulator: ``frame_hits`` before the capture) and did its
     centre enter the volume (sim: its in-pocket flag, any tick; emulator: the kinematic
     capture; and the frameless world's capture, the emulator of sessions 3-5), with the throws
-    where they disagree."""
-    from scipy.spatial.transform import Rotation, Slerp
+    where they disagree. Then the catch itself: the emulated world with sim's mesh pocket
+    (``pocket_model=mesh``) on sim's head motion (cubic / rotation splines through the ticks: the
+    mesh feels the head's velocity) to the trace's end, caught when the ball centre
+    stays in the proximity volume for more than ``harness.metrics.HOLD_S`` (sim's criterion),
+    against sim's ``caught``, paired by throw."""
+    from scipy.interpolate import CubicSpline
+    from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
     from harness.ball import BallParams
+    from harness.metrics import HOLD_S
     from harness.records import load_trace
 
     from hardware.emulate.world import WORLD_DT_S, World
 
-    framed, frameless = World(BallParams()), World(BallParams(), frame_contact=False)
+    framed = World(BallParams(), pocket_model="kinematic")
+    frameless = World(BallParams(), frame_contact=False, pocket_model="kinematic")
+    meshed = World(BallParams(), pocket_model="mesh")
+    sim_rows = trials[trials["backend"] == "sim"]
+    dead_ms = sim_rows["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0].astype(float) * 1000
+    sim_caught = {(c, f"dead{round(d):d}ms", int(k)): bool(v)
+                  for c, d, k, v in zip(sim_rows["controller"], dead_ms, sim_rows["trial"], sim_rows["caught"])}
     seed, thrower = int(trials["seed"].iloc[0]), str(trials["thrower"].iloc[0])
     spin = {(r.controller, int(r.trial)): np.array([r.spin_x, r.spin_y, r.spin_z]) for r in trials.itertuples()}
     result = {}
@@ -310,12 +322,29 @@ def frame_replay(sim_root: Path, trials) -> dict:
             touched = np.flatnonzero(np.asarray(tr.touched_frame, dtype=bool)[k0 + 1:])
             entered = np.flatnonzero(np.asarray(tr.in_pocket, dtype=bool)[k0 + 1:])
             frame_first = touched.size > 0 and (entered.size == 0 or touched[0] <= entered[0])
+            meshed.release(float(tr.t[k0]), tr.ball_pos[k0], tr.ball_vel[k0], spin.get((ctrl, trial), np.zeros(3)),
+                           (seed, thrower, trial))
+            # the mesh feels the head's velocity: a head moving smoothly between the 75 Hz ticks
+            head_pos, head_rot = CubicSpline(tr.t, tr.head_pos), RotationSpline(tr.t, Rotation.from_matrix(tr.head_rot))
+            t, held_s, mesh_caught = float(tr.t[k0]), 0.0, False
+            while t + WORLD_DT_S <= float(tr.t[-1]) and meshed.flying and not mesh_caught:
+                t += WORLD_DT_S
+                hp, hr = head_pos(t), head_rot([t]).as_matrix()[0]
+                meshed.step(WORLD_DT_S, hp, hr)
+                held_s = held_s + WORLD_DT_S if meshed.robot.in_pocket(meshed.p, hp, hr, meshed.robot.proximity_volume) else 0.0
+                mesh_caught = held_s > HOLD_S
             rows.append((trial, bool(frame_first), framed.frame_hits > 0, bool(entered.size),
-                         framed.caught_local is not None, frameless.caught_local is not None))
+                         framed.caught_local is not None, frameless.caught_local is not None,
+                         sim_caught[(ctrl, job.name, trial)], mesh_caught))
         if rows:
             r = np.array([x[1:] for x in rows], dtype=bool)
             trial_ids = [x[0] for x in rows]
             result[f"{ctrl}/{job.name}"] = {
+                # the catch on sim's motion: sim's mesh in PyBullet against the emulated world's mesh
+                "sim_caught": int(r[:, 5].sum()), "emu_mesh_caught": int(r[:, 6].sum()),
+                "caught_agree": int((r[:, 5] == r[:, 6]).sum()),
+                "caught_disagree": {str(trial_ids[i]): {"sim": bool(r[i, 5]), "emu_mesh": bool(r[i, 6])}
+                                    for i in range(len(rows)) if r[i, 5] != r[i, 6]},
                 "n": len(rows), "sim_frame": int(r[:, 0].sum()), "emu_frame": int(r[:, 1].sum()),
                 "frame_agree": int((r[:, 0] == r[:, 1]).sum()),
                 "sim_entered_volume": int(r[:, 2].sum()), "emu_entered_volume": int(r[:, 3].sum()),
@@ -347,6 +376,33 @@ def volume_parity(trials, replay: dict) -> dict:
         out[key] = {"n": n, "sim_entered_volume": len(sim), "sim_ci": clopper_pearson(len(sim), n),
                     "hw_caught": len(hw), "hw_ci": clopper_pearson(len(hw), n), "sim_only": sorted(sim - hw),
                     "hw_only": sorted(hw - sim), "p_value": mcnemar_exact(len(sim - hw), len(hw - sim))}
+    return out
+
+
+def catch_parity(trials) -> dict:
+    """Hardware's catch against sim's, both pockets sim's mesh law, per "<controller>/dead<ms>ms",
+    paired by throw: the counts with Clopper-Pearson 95 % intervals, each inside the other's,
+    and the exact McNemar p; faulted hardware trials counted as not caught and listed."""
+    from harness.stats import clopper_pearson, mcnemar_exact
+
+    out = {}
+    dead = trials["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0].astype(float)
+    for (ctrl, d), g in trials.groupby(["controller", dead]):
+        sides = {b: h.set_index(h["trial"].astype(int)) for b, h in g.groupby("backend")}
+        if set(sides) != {"sim", "hardware"}:
+            continue
+        sim, hw = sides["sim"], sides["hardware"]
+        both = sorted(set(sim.index) & set(hw.index))
+        s = {t for t in both if sim.at[t, "caught"]}
+        h = {t for t in both if hw.at[t, "caught"]}
+        n = len(both)
+        sim_ci, hw_ci = clopper_pearson(len(s), n), clopper_pearson(len(h), n)
+        out[f"{ctrl}/dead{round(d * 1000):d}ms"] = {
+            "n": n, "sim_caught": len(s), "sim_ci": sim_ci, "hw_caught": len(h), "hw_ci": hw_ci,
+            "hw_inside_sim_ci": bool(sim_ci[0] <= len(h) / n <= sim_ci[1]),
+            "sim_inside_hw_ci": bool(hw_ci[0] <= len(s) / n <= hw_ci[1]),
+            "p_value": mcnemar_exact(len(s - h), len(h - s)), "sim_only": sorted(s - h), "hw_only": sorted(h - s),
+            "hw_faults": sorted(t for t in both if hw.at[t, "outcome"] == "fault")}
     return out
 
 
@@ -412,6 +468,7 @@ def analyse(out: Path, args) -> dict:
         "problems": data.problems,
     }
     result["rim_hits"] = rim_hits(trials)
+    result["catch_parity"] = catch_parity(trials)
     result["frame_replay"] = frame_replay(out / "sim", trials)
     result["volume_parity"] = volume_parity(trials, result["frame_replay"])
     # what the hardware half ran with (tracker model, feedback latency, diagnostics' overrides)

@@ -6,10 +6,10 @@
   reports MCI_STOPPED until the stream returns (what a RAPID loop around EGMRunJoint does).
 * ``tracker`` -- the ball world and the stereo tracker: the released ball flies by
   :func:`harness.ball.rk4_step` (drag, Magnus), is deflected by the head's rigid frame (sim's
-  URDF boxes, :mod:`harness.pocket_geometry`), is caught kinematically once its centre enters
-  the pocket's sensor volume (an idealised pocket: it then settles to the pocket's
-  centre and rides in the head), lies still on the
-  floor, and is published as tracker datagrams with noise, dropouts and latency.
+  URDF boxes, :mod:`harness.pocket_geometry`), meets sim's compliant mesh pocket (the same law,
+  :mod:`harness.pocket_contact`: held, bounced out or dropped; ``pocket_model=kinematic``: caught
+  once its centre enters the pocket volume), lies still on the floor, and is published as
+  tracker datagrams with noise, dropouts and latency.
 * ``sensor`` -- the pocket's proximity sensor on a TCP port (``socket://`` for pyserial):
   :meth:`harness.robot.RobotModel.in_pocket` of the emulated ball and the FK of the emulated
   joints, 500 lines/s.
