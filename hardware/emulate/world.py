@@ -115,9 +115,9 @@ class MeshPocket:
         stays clear of the mesh over the step (then it flies: the caller's free step).
         ``aero_n``: the aerodynamic force (3,) N at the step's start."""
         (h0, r0), (h1, r1) = head_before, head_after
-        local = r0.T @ (p - h0)
-        omega = rotation_rate(r0, r1, dt)
         rel = p - h0
+        local = r0.T @ rel
+        omega = rotation_rate(r0, r1, dt)
         v_point = (h1 - h0) / dt + np.array([omega[1] * rel[2] - omega[2] * rel[1], omega[2] * rel[0] - omega[0] * rel[2],
                                              omega[0] * rel[1] - omega[1] * rel[0]])  # the head's point at the ball
         v_rel = v - v_point
