@@ -43,7 +43,7 @@ SOLID_SPHERE_INERTIA = 0.4  # I = 0.4 m r^2 (PyBullet's sphere; a lacrosse ball 
 
 
 # Python's own min / max in compiled code (the first argument unless the second is strictly
-# smaller / larger: signed zeros and NaN as the interpreted law has them), as sim.compiled's
+# smaller / larger: signed zeros and NaN as the interpreted law has them); sim.compiled uses these
 @njit(cache=True, inline="always")
 def pymin(a, b):
     return b if b < a else a

@@ -14,15 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-
-@njit(cache=True, inline="always")
-def pymin(a, b):
-    return b if b < a else a
-
-
-@njit(cache=True, inline="always")
-def pymax(a, b):
-    return b if b > a else a
+from harness.pocket_contact import pymax, pymin  # noqa: F401 -- Python's min / max, compiled (one home)
 
 
 @njit(cache=True)
