@@ -102,6 +102,7 @@ class CellBackend:
         self._opened = False
         self._ticks: list[tuple[float, np.ndarray]] = []  # (trial time, measured q) per observation
         self._sensor_saw_ball = False
+        self._track_cache: tuple[tuple, TrackAtHead | None] | None = None  # (trial state, its track)
 
     # -- opening ------------------------------------------------------------------------------
     def open_sockets(self) -> None:
@@ -145,7 +146,7 @@ class CellBackend:
             raise CellStopped(f"backend.on_fault=stop: the previous trial ended with fault {self._last_trial_fault!r}")
         self._throw = throw
         self._fault = None
-        self._ticks, self._sensor_saw_ball = [], False
+        self._ticks, self._sensor_saw_ball, self._track_cache = [], False, None
         self.endpoint.new_trial()
         self.tracker.new_trial()
         self.sensor.new_trial()
@@ -240,14 +241,21 @@ class CellBackend:
         return ContactEvidence(frame_struck_s=track.closest_t_s)
 
     def _track_at_head(self) -> TrackAtHead | None:
-        """The tracker's track at the head (:mod:`hardware.track`): the rim-hit evidence."""
+        """The tracker's track at the head (:mod:`hardware.track`): the rim-hit evidence, computed
+        once per trial state (the record's ``diagnostics`` and the loop's ``contact_evidence`` both
+        ask for it after the trial: one FK pass over its ticks, not two)."""
         if not self._ticks:
             return None
-        poses = [self.robot.fk(q) for _, q in self._ticks]
         det = self.tracker.detections
-        return track_at_head(np.array([t for t, _ in det]), np.array([p for _, p in det]).reshape(-1, 3),
+        key = (len(self._ticks), len(det), self._sensor_saw_ball)  # the cache is cleared at reset
+        if self._track_cache is not None and self._track_cache[0] == key:
+            return self._track_cache[1]
+        poses = [self.robot.fk(q) for _, q in self._ticks]
+        track = track_at_head(np.array([t for t, _ in det]), np.array([p for _, p in det]).reshape(-1, 3),
                              np.array([t for t, _ in self._ticks]), np.array([p for p, _ in poses]),
                              np.array([r[:, 1] for _, r in poses]), self._sensor_saw_ball)
+        self._track_cache = (key, track)
+        return track
 
     def close(self) -> None:
         try:
