@@ -362,8 +362,6 @@ def volume_parity(trials, replay: dict) -> dict:
     the pocket volume) against sim's ball centre entering that volume at any tick (whatever the
     mesh did then), per "<controller>/dead<ms>ms", paired by throw: the counts with
     Clopper-Pearson 95 % intervals and the exact McNemar p."""
-    from harness.stats import clopper_pearson, mcnemar_exact
-
     out = {}
     for (ctrl, dead), g in trials[trials["backend"] == "hardware"].groupby(
             ["controller", trials["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0]]):
@@ -371,20 +369,28 @@ def volume_parity(trials, replay: dict) -> dict:
         if key not in replay:
             continue
         hw = set(g.loc[g["caught"], "trial"].astype(int))
-        sim = set(replay[key]["sim_entered_trials"])
-        n = len(g)
-        out[key] = {"n": n, "sim_entered_volume": len(sim), "sim_ci": clopper_pearson(len(sim), n),
-                    "hw_caught": len(hw), "hw_ci": clopper_pearson(len(hw), n), "sim_only": sorted(sim - hw),
-                    "hw_only": sorted(hw - sim), "p_value": mcnemar_exact(len(sim - hw), len(hw - sim))}
+        out[key] = _paired_sets(set(replay[key]["sim_entered_trials"]), hw, len(g), "sim_entered_volume")
     return out
+
+
+def _paired_sets(sim: set, hw: set, n: int, sim_key: str) -> dict:
+    """Two sides' successes over the same ``n`` throws (sets of trial numbers): the counts with
+    Clopper-Pearson 95 % intervals, each rate inside the other's interval, the exact McNemar p and
+    the throws only one side has; sim's count under ``sim_key``."""
+    from harness.stats import clopper_pearson, mcnemar_exact
+
+    sim_ci, hw_ci = clopper_pearson(len(sim), n), clopper_pearson(len(hw), n)
+    return {"n": n, sim_key: len(sim), "sim_ci": sim_ci, "hw_caught": len(hw), "hw_ci": hw_ci,
+            "hw_inside_sim_ci": bool(sim_ci[0] <= len(hw) / n <= sim_ci[1]),
+            "sim_inside_hw_ci": bool(hw_ci[0] <= len(sim) / n <= hw_ci[1]),
+            "p_value": mcnemar_exact(len(sim - hw), len(hw - sim)), "sim_only": sorted(sim - hw),
+            "hw_only": sorted(hw - sim)}
 
 
 def catch_parity(trials) -> dict:
     """Hardware's catch against sim's, both pockets sim's mesh law, per "<controller>/dead<ms>ms",
     paired by throw: the counts with Clopper-Pearson 95 % intervals, each inside the other's,
     and the exact McNemar p; faulted hardware trials counted as not caught and listed."""
-    from harness.stats import clopper_pearson, mcnemar_exact
-
     out = {}
     dead = trials["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0].astype(float)
     for (ctrl, d), g in trials.groupby(["controller", dead]):
@@ -395,13 +401,8 @@ def catch_parity(trials) -> dict:
         both = sorted(set(sim.index) & set(hw.index))
         s = {t for t in both if sim.at[t, "caught"]}
         h = {t for t in both if hw.at[t, "caught"]}
-        n = len(both)
-        sim_ci, hw_ci = clopper_pearson(len(s), n), clopper_pearson(len(h), n)
         out[f"{ctrl}/dead{round(d * 1000):d}ms"] = {
-            "n": n, "sim_caught": len(s), "sim_ci": sim_ci, "hw_caught": len(h), "hw_ci": hw_ci,
-            "hw_inside_sim_ci": bool(sim_ci[0] <= len(h) / n <= sim_ci[1]),
-            "sim_inside_hw_ci": bool(hw_ci[0] <= len(s) / n <= hw_ci[1]),
-            "p_value": mcnemar_exact(len(s - h), len(h - s)), "sim_only": sorted(s - h), "hw_only": sorted(h - s),
+            **_paired_sets(s, h, len(both), "sim_caught"),
             "hw_faults": sorted(t for t in both if hw.at[t, "outcome"] == "fault")}
     return out
 
