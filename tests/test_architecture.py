@@ -134,6 +134,20 @@ def test_reports_import_no_hydra_pybullet_jax_or_casadi():
     assert out.stdout.strip() == "", f"reports imported {out.stdout.strip()}"
 
 
+def test_discovering_the_plugins_and_building_the_config_store_imports_no_jax():
+    """Every ``python -m harness`` start (a config error, ``controller=sqp``) discovers every plugin;
+    only a run that builds the BGS controller pays JAX's import."""
+    code = (
+        "import sys\nfrom harness.config import register\nregister()\n"
+        "import controllers.bgs as b\nassert b.BGSControllerConfig().arch().n_hist > 0\n"
+        "print('jax' in sys.modules)\n"
+        "b.BGSController\nprint('jax' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split() == ["False", "True"]
+
+
 def test_every_plugin_is_an_entry_point_that_registers():
     from harness import plugins
 

@@ -19,10 +19,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from controllers.bgs.controller import INFERENCE, BGSController, Checkpoint, load_checkpoint, save_checkpoint
-from controllers.bgs.policy import PolicyArch
+from controllers.bgs.arch import PolicyArch
 from harness.plugins import CONTROLLER, Registry
 
+INFERENCE = ("numpy", "jax")  # controller.inference: the engine that evaluates the network
+_CONTROLLER_EXPORTS = ("BGSController", "Checkpoint", "load_checkpoint", "save_checkpoint")
 DEFAULT_CHECKPOINT = "controllers/bgs/checkpoints/bgs_sim.npz"
 _ARCH = PolicyArch()  # the one source of the architecture's defaults
 
@@ -69,6 +70,16 @@ class BGSControllerConfig:
         if self.inference not in INFERENCE:
             raise ValueError(f"controller.inference must be one of {INFERENCE}, got {self.inference!r}")
         self.arch().validate(prefix="controller")
+
+
+def __getattr__(name: str):
+    """The controller's names, imported on first use: the schema above needs no JAX, so discovering
+    the plugins and composing a config do not pay JAX's ~1.4 s import (PEP 562)."""
+    if name in _CONTROLLER_EXPORTS:
+        from controllers.bgs import controller
+
+        return getattr(controller, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def register(registry: Registry) -> None:

@@ -30,6 +30,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from controllers.bgs import INFERENCE
 from controllers.bgs import normaliser as nz
 from controllers.bgs.policy import NumpyPolicy, PolicyArch, apply, num_params, params_from_flat
 from harness.limits import JointLimits, integrate_velocity
@@ -38,7 +39,6 @@ from harness.protocols import CONTROL_PERIOD_S, Command, ControllerStats, Observ
 from harness.records import atomic_path, open_npz
 
 CHECKPOINT_FORMAT = 1
-INFERENCE = ("numpy", "jax")
 
 _apply_jit = jax.jit(apply)
 
