@@ -37,3 +37,24 @@ def test_public_group_predicate():
     assert is_public_group("controller") and is_public_group("tune/tuned")
     assert not is_public_group("_schema") and not is_public_group("_schema/controller")
     assert not is_public_group("hydra") and not is_public_group("hydra/launcher")
+
+
+def test_the_group_list_is_built_only_when_the_help_is_asked_for():
+    """A run's start-up never pays for the help's group list (``harness.cli_help``'s note)."""
+    from omegaconf import OmegaConf
+
+    from harness import cli_help
+
+    assert cli_help.help_requested(["controller=sqp", "--help"]) and cli_help.help_requested(["-h"])
+    assert not cli_help.help_requested(["controller=sqp", "sweep_name=-h", "--hydra-help"])
+    calls = []
+    real = cli_help.public_config_groups
+    try:
+        cli_help.public_config_groups = lambda: calls.append(1) or "controller: sqp"
+        for argv, expected in ((["trials=2"], ""), (["--help"], "controller: sqp")):
+            cli_help.register_help_resolver(argv)
+            assert OmegaConf.create({"t": "${public_config_groups:}"}).t == expected
+        assert calls == [1]
+    finally:
+        cli_help.public_config_groups = real
+        cli_help.register_help_resolver([])
