@@ -81,8 +81,11 @@ def _open_client():
     from hardware.config import TrackerConfig
     from hardware.tracker.client import TrackerClient
 
-    client = TrackerClient(TrackerConfig(bind_host="127.0.0.1", port=_free_udp_port(), source_host="127.0.0.1"),
-                           BallParams())
+    # stale_s at its maximum: these tests stamp frames from one t_rel taken before they send, and on a
+    # loaded machine the default 50 ms passes before the client reads them (CI-like run at load 6
+    # dropped every frame as stale); what they pin is the order of fusing, not the staleness rule.
+    client = TrackerClient(TrackerConfig(bind_host="127.0.0.1", port=_free_udp_port(), source_host="127.0.0.1",
+                                         stale_s=1.0), BallParams())
     client.open()
     return client, socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
@@ -111,7 +114,7 @@ def test_tracker_client_fuses_the_release_frame_at_t0():
         client.start_at(client.release.stamp_ns)
         for k, (t_s, p) in enumerate(zip(times[1:], truth), start=2):
             send(k, t_s, p, FLAG_BALL)
-        time.sleep(0.01)  # (read within the client's 50 ms staleness of every frame's exposure)
+        time.sleep(0.01)  # (read within the client's staleness of every frame's exposure)
         est = client.poll()
     finally:
         tx.close()
@@ -155,3 +158,30 @@ def test_tracker_client_fuses_only_frames_published_by_the_tick():
         client.close()
     assert fused_first == 3 and first.stamp == times[2]  # 3 frames published by 30.5 ms: the track starts
     assert client.counters["fused"] == 4 and est.stamp == times[-1]
+
+
+def test_tracker_client_drops_a_frame_older_than_stale_s_on_arrival():
+    """A frame whose exposure is older than ``tracker.stale_s`` when it arrives is counted and not
+    used, even a RELEASE frame (stamps 0.5 s in the past: stale on any machine)."""
+    from hardware.backend import _free_udp_port
+    from hardware.config import TrackerConfig
+    from hardware.tracker.client import TrackerClient
+    from hardware.tracker.datagram import FLAG_BALL, FLAG_RELEASE, TrackerDatagram, pack
+
+    client = TrackerClient(TrackerConfig(bind_host="127.0.0.1", port=_free_udp_port(), source_host="127.0.0.1",
+                                         stale_s=0.05), BallParams())
+    client.open()
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    old = time.monotonic_ns() - 500_000_000
+    try:
+        d = TrackerDatagram(seq=1, flags=FLAG_BALL | FLAG_RELEASE, n_views=2, exposure_ns=old, publish_ns=old,
+                            position=np.asarray(RELEASE_P, float), velocity=np.asarray(RELEASE_V, float),
+                            covariance=np.eye(6) * 0.003**2)
+        tx.sendto(pack(d), ("127.0.0.1", client.port))
+        deadline = time.monotonic() + 2.0
+        while client.counters["stale"] == 0 and time.monotonic() < deadline:
+            client.poll()
+    finally:
+        tx.close()
+        client.close()
+    assert client.counters["stale"] == 1 and client.release is None
