@@ -43,7 +43,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import config as numba_config, njit, types
 
 from harness.ball import GRAVITY, BallParams
 from harness.protocols import BallEstimate
@@ -53,6 +53,7 @@ INIT_COV_INFLATION = 4.0  # variance inflation of the least-squares initial cova
 _R_FLOOR_M2 = 1e-10  # (10 um)^2: keeps S invertible when a source reports R = 0
 _EYE6 = np.eye(6)
 _EYE3 = np.eye(3)
+_ZERO6 = np.zeros((6, 6))  # the process noise of no time
 FILTER_MODELS = ("drag", "ballistic")
 
 
@@ -249,6 +250,27 @@ def _fuse(x: np.ndarray, p: np.ndarray, s: np.ndarray, s_inv: np.ndarray, y: np.
     return x + kg @ y, ikh @ p @ ikh.T + kg @ (s - p[:3, :3]) @ kg.T
 
 
+_ACCEPTED, _REJECTED, _NOT_INVERTIBLE = 0, 1, 2  # _predict_update's verdicts
+
+
+@njit(cache=True)
+def _predict_update(x: np.ndarray, cov: np.ndarray, n: int, h: float, k: float, qm: np.ndarray, z: np.ndarray,
+                    r: np.ndarray, floor: float, gate: float):
+    """One measurement's EKF step in one compiled call: :func:`_propagate_steps` (``n`` sub-steps
+    of ``h`` s; 0: none), :func:`_innovation`, the gate, :func:`_fuse` -- the same kernels, so the
+    same bits as calling them one by one. Returns (verdict, x (6,), P (6, 6), S (3, 3), y (3,)):
+    ``_ACCEPTED`` with the fused state; ``_REJECTED`` (d^2 > ``gate``) or ``_NOT_INVERTIBLE``
+    (S not invertible in closed form: the caller's pseudo-inverse) with the predicted one."""
+    xp, p = _propagate_steps(x, cov, n, h, k, qm)
+    s, s_inv, ok, y, d2 = _innovation(xp, p, z, r, floor)
+    if not ok:
+        return _NOT_INVERTIBLE, xp, p, s, y
+    if d2 > gate:
+        return _REJECTED, xp, p, s, y
+    xn, pn = _fuse(xp, p, s, s_inv, y)
+    return _ACCEPTED, xn, pn, s, y
+
+
 _KERNELS_READY = False
 
 
@@ -263,6 +285,7 @@ def _warm_kernels() -> None:
     _propagate_steps(x, p, 1, 0.008, 0.01, _process_noise(1.0, 0.008))
     s, s_inv, _, y, _ = _innovation(x, p, np.zeros(3), np.eye(3), _R_FLOOR_M2)
     _fuse(x, p, s, s_inv, y)
+    _predict_update(x, p, 1, 0.008, 0.01, _process_noise(1.0, 0.008), np.zeros(3), np.eye(3), _R_FLOOR_M2, 16.0)
     _KERNELS_READY = True
 
 
@@ -274,7 +297,7 @@ def _warm_kernels() -> None:
 _PROJECTORS: dict[bytes, np.ndarray] = {}
 
 
-def _lateral_projector(axis: np.ndarray) -> np.ndarray:
+def lateral_projector(axis: np.ndarray) -> np.ndarray:
     """``I - a a^T`` (3, 3) for the unit optical axis ``a`` (3,), computed once per axis."""
     axis = np.asarray(axis, dtype=float)
     key = axis.tobytes()
@@ -299,6 +322,31 @@ def _covariance_terms(r: np.ndarray, ray_scale: float, lateral_var: float, proje
     return out
 
 
+# C's pow, which Python's ``x ** 2`` calls: glibc's pow(x, 2) is not always x * x (1 ulp apart in
+# ~1e-3 of cases), and numba (LLVM) turns ``x ** 2`` or pow(x, 2.0) with a constant 2 into x * x, so
+# the kernel calls the C function with the exponent read at run time (the noise parameters' last)
+# (interpreted, NUMBA_DISABLE_JIT=1: math.pow, the same C function)
+_c_pow = math.pow if numba_config.DISABLE_JIT else types.ExternalFunction("pow", types.float64(types.float64, types.float64))
+
+
+@njit(cache=True)
+def nominal_covariance(z: np.ndarray, origin: np.ndarray, axis: np.ndarray, noise: np.ndarray,
+                       projector: np.ndarray) -> np.ndarray:
+    """:meth:`StereoNoiseModel.covariance` (its one implementation, compiled; the same bits as its
+    plain-Python arithmetic of session 6): R (3, 3) at ``z`` (3,) from a rig at ``origin`` (3,)
+    with unit optical ``axis`` (3,) and lateral projector ``I - a a^T`` (3, 3); ``noise``
+    (:meth:`StereoNoiseModel.parameters`): depth sigma m, lateral sigma m, reference depth m, 2.0.
+    The depth is floored at 1 cm (``max(depth, 0.01)`` as Python evaluates it)."""
+    r = z - origin
+    depth = np.dot(r, axis)
+    if 0.01 > depth:
+        depth = 0.01
+    scale = depth / noise[2]
+    sig_depth = noise[0] * scale * scale
+    sig_lat = noise[1] * scale
+    return _covariance_terms(r, _c_pow(sig_depth / depth, noise[3]), sig_lat * sig_lat, projector)
+
+
 @dataclass(frozen=True)
 class StereoNoiseModel:
     """The estimator's own model of a stereo tracker's position error -- its nominal
@@ -321,13 +369,15 @@ class StereoNoiseModel:
     def covariance(self, z: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> np.ndarray:
         """(3, 3) R (m^2) of a measurement at world point ``z`` (3,) from a rig at ``origin`` (3,)
         with unit optical ``axis`` (3,); the depth is floored at 1 cm."""
-        r = np.asarray(z, dtype=float) - origin
-        depth = max(float(r @ axis), 0.01)
-        scale = depth / self.reference_depth_m
-        sig_depth = self.depth_sigma_m * scale * scale
-        sig_lat = self.lateral_sigma_m * scale
+        axis = np.asarray(axis, dtype=float)
         # the lateral projector is cached per axis (the same bits)
-        return _covariance_terms(r, (sig_depth / depth) ** 2, sig_lat * sig_lat, _lateral_projector(axis))
+        return nominal_covariance(np.asarray(z, dtype=float), np.asarray(origin, dtype=float), axis,
+                                  self.parameters(), lateral_projector(axis))
+
+    def parameters(self) -> np.ndarray:
+        """The model as :func:`nominal_covariance` takes it (4,): depth sigma, lateral sigma,
+        reference depth (m), and 2.0 (the ray term's exponent)."""
+        return np.array([self.depth_sigma_m, self.lateral_sigma_m, self.reference_depth_m, 2.0])
 
 
 @dataclass(frozen=True)
@@ -478,40 +528,53 @@ class BallKalmanFilter:
 
     def update(self, m: Measurement) -> Fusion:
         """Process one measurement; what was done with it."""
-        stamp = m.stamp
+        # (copies: writable float arrays whatever the source gave, the kernels' one signature)
+        return self._update(m.stamp, np.array(m.z, dtype=float), np.array(m.R, dtype=float), m)
+
+    def update_values(self, stamp: float, z: np.ndarray, r: np.ndarray) -> Fusion:
+        """:meth:`update` of ``Measurement(stamp, z, r)`` without building it unless the filter
+        keeps it (initialisation, gated frames): ``z`` (3,) and ``r`` (3, 3) writable float64
+        arrays the filter may keep (a source's per-frame path: the same bits as :meth:`update`)."""
+        return self._update(stamp, z, r, None)
+
+    def _update(self, stamp: float, z: np.ndarray, r: np.ndarray, m: Measurement | None) -> Fusion:
         if stamp <= self.last_stamp:
             self.n_stale += 1
             return Fusion.STALE
         self.last_stamp = stamp
         if self.x is None:
-            self._buffer.append(m)
+            self._buffer.append(Measurement(stamp, z, r) if m is None else m)
             return Fusion.INITIALISED if self._try_init() else Fusion.BUFFERED
-        x, p = propagate(self.x, self.P, stamp - self.stamp, self.k, self.q, self.max_dt)
-        # (copies: writable float arrays whatever the source gave, the kernels' one signature)
-        s, s_inv, ok, y, d2 = _innovation(x, p, np.array(m.z, dtype=float), np.array(m.R, dtype=float), _R_FLOOR_M2)
-        if not ok:  # not positive definite (never for a valid R): the pseudo-inverse
+        dt = stamp - self.stamp  # propagate()'s sub-steps, and its process noise (> 0: stamp > last_stamp)
+        n = max(1, int(math.ceil(dt / self.max_dt - 1e-9))) if dt > 0.0 else 0
+        h = dt / n if n else 0.0
+        qm = _process_noise(self.q, round(h, 12)) if n else _ZERO6
+        verdict, x, p, s, y = _predict_update(self.x, self.P, n, h, self.k, qm, z, r, _R_FLOOR_M2, self.gate_chi2)
+        if verdict == _NOT_INVERTIBLE:  # not positive definite (never for a valid R): the pseudo-inverse
             s_inv = np.linalg.pinv(s)
-            d2 = s_inv.dot(y).dot(y)
-        d2 = float(d2)
-        if d2 > self.gate_chi2:
-            self.n_rejected += 1
-            self.rejected_stamps.append(stamp)
-            self._rejects.append(m)
-            if len(self._rejects) >= self.max_rejects:
-                self.n_reinit += 1
-                self.x = self.P = None
-                self._buffer = self._rejects[-self.init_frames :]
-                self._rejects = []
-                self.n_fused = 0
-                if self._try_init():
-                    return Fusion.REINITIALISED
-            return Fusion.REJECTED
-        self._rejects = []
-        self.x, self.P = _fuse(x, p, s, s_inv, y)  # Joseph form
-        self.stamp = stamp
-        self.n_fused += 1
-        self.n_fused_total += 1
-        return Fusion.ACCEPTED
+            if float(s_inv.dot(y).dot(y)) > self.gate_chi2:
+                verdict = _REJECTED
+            else:
+                verdict, (x, p) = _ACCEPTED, _fuse(x, p, s, s_inv, y)
+        if verdict == _ACCEPTED:
+            self._rejects = []
+            self.x, self.P = x, p  # Joseph form
+            self.stamp = stamp
+            self.n_fused += 1
+            self.n_fused_total += 1
+            return Fusion.ACCEPTED
+        self.n_rejected += 1
+        self.rejected_stamps.append(stamp)
+        self._rejects.append(Measurement(stamp, z, r) if m is None else m)
+        if len(self._rejects) >= self.max_rejects:
+            self.n_reinit += 1
+            self.x = self.P = None
+            self._buffer = self._rejects[-self.init_frames :]
+            self._rejects = []
+            self.n_fused = 0
+            if self._try_init():
+                return Fusion.REINITIALISED
+        return Fusion.REJECTED
 
     def estimate(self) -> BallEstimate | None:
         """The state at the latest fused measurement's capture stamp; None before initialisation."""

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from harness.estimation import StereoNoiseModel, lateral_projector, nominal_covariance
+
 STREAM_PERCEPTION = 102  # harness.throws.trial_rng stream of a trial's stereo frames
 _MIN_DEPTH_M = 0.1  # a ball nearer than this to the rig plane (or behind it) is out of view
 
@@ -43,9 +45,15 @@ class FrameDraws:
 
 def draw_frame(rng: np.random.Generator) -> FrameDraws:
     """The next frame's block from the trial's perception stream, in its fixed order."""
-    u = rng.random(3)
-    outlier = rng.standard_normal(3)
-    return FrameDraws(u, outlier, rng.standard_normal(3))
+    u, normals = draw_frame_arrays(rng)
+    return FrameDraws(u, normals[:3], normals[3:])
+
+
+def draw_frame_arrays(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`draw_frame` as two arrays: the uniforms (3,) and the normals (6,: the outlier's
+    offset, then the triangulation error; one ``standard_normal(6)`` draws what two
+    ``standard_normal(3)`` do, tests/test_stereo_compiled.py)."""
+    return rng.random(3), rng.standard_normal(6)
 
 
 @njit(cache=True)
@@ -109,8 +117,18 @@ class StereoCamera:
         self.sigma_px = float(disparity_sigma_px) * float(noise_scale)
         # half image (px) per axis; inf where the size is 0 (no field-of-view limit)
         self.half_width_px, self.half_height_px = (0.5 * float(v) if v > 0 else math.inf for v in image_size_px)
+        self.frame = np.stack([self.position, self.axis, self.up, self.left])  # (4, 3): measure_kernel's rig
+        self.projector = lateral_projector(self.axis)  # I - a a^T (3, 3), the nominal noise model's
         # the compiled kernels loaded (or compiled) now, not at a trial's first frame
         self.observe(self.position + self.axis, np.random.default_rng(0))
+        u, normals = draw_frame_arrays(np.random.default_rng(0))
+        measure_kernel(self.position + self.axis, u, normals, False, self.frame, self.frame_constants(0.0, 0.0, 0.0),
+                       StereoNoiseModel().parameters(), self.projector)
+
+    def frame_constants(self, dropout_prob: float, outlier_prob: float, outlier_sigma_m: float) -> np.ndarray:
+        """:func:`measure_kernel`'s constants (8,) of this rig with these detector faults."""
+        return np.array([self.focal_px, self.baseline_m, self.sigma_px, self.half_width_px, self.half_height_px,
+                         dropout_prob, outlier_prob, outlier_sigma_m], dtype=float)
 
     @classmethod
     def from_config(cls, cfg) -> StereoCamera:
@@ -191,22 +209,46 @@ class FrameMeasurement:
     delay_s: float = 0.0
 
 
+MEASURED, OCCLUDED, OUT_OF_VIEW, DROPPED = range(4)  # measure_kernel's status codes
+FRAME_STATUS = ("measured", "occluded", "out_of_view", "dropped")  # FrameMeasurement.status by code
+
+
+@njit(cache=True)
+def measure_kernel(p_true, uniforms, normals, occluded, frame, consts, noise, projector):
+    """:func:`measure_frame`'s frame, compiled: the ball at ``p_true`` (3,) with the frame's
+    ``uniforms`` (3,) and ``normals`` (6,) (:func:`draw_frame_arrays`); ``frame`` (4, 3): the rig's
+    position, axis, up, left (:attr:`StereoCamera.frame`); ``consts``
+    (:meth:`StereoCamera.frame_constants`); ``noise`` and ``projector``: the estimator's nominal
+    model (:func:`harness.estimation.nominal_covariance`). Returns (status code, outlier, position
+    (3,), covariance (3, 3)); the arrays are meaningful only when the status is ``MEASURED``."""
+    z, r = np.empty(3), np.empty((3, 3))
+    if occluded:
+        return OCCLUDED, False, z, r
+    xi = normals[3:].copy()
+    seen, obs = _observe(p_true, xi, frame[0], frame[1], frame[2], frame[3], consts[0], consts[1], consts[2],
+                         consts[3], consts[4])  # the world's noise
+    if not seen:
+        return OUT_OF_VIEW, False, z, r
+    if uniforms[0] < consts[5]:
+        return DROPPED, False, z, r
+    outlier = uniforms[1] < consts[6]
+    if outlier:
+        obs = obs + consts[7] * normals[:3]
+    return MEASURED, outlier, obs, nominal_covariance(obs, frame[0], frame[1], noise, projector)
+
+
 def measure_frame(camera: StereoCamera, draws: FrameDraws, p_true: np.ndarray, occluded: bool, *,
                   dropout_prob: float, outlier_prob: float, outlier_sigma_m: float, noise_model) -> FrameMeasurement:
     """One frame of the ball at ``p_true`` (3,) with this frame's ``draws``, tested in this order:
     occluded (the caller's ray casts), out of view, dropped (``uniforms[0]``), an outlier
     (``uniforms[1]``: the measurement moved by ``outlier_sigma_m * outlier_xi``). ``noise_model``
     (:class:`harness.estimation.StereoNoiseModel`) gives the covariance the measurement reports.
-    The publish delay (``uniforms[2]`` of the jitter) is the caller's."""
-    if occluded:
-        return FrameMeasurement("occluded")
-    z = camera.observe_with(p_true, draws.noise_xi)  # the world's noise
-    if z is None:
-        return FrameMeasurement("out_of_view")
-    u = draws.uniforms
-    if u[0] < dropout_prob:
-        return FrameMeasurement("dropped")
-    outlier = bool(u[1] < outlier_prob)
-    if outlier:
-        z = z + outlier_sigma_m * draws.outlier_xi
-    return FrameMeasurement("measured", z, noise_model.covariance(z, camera.position, camera.axis), outlier)
+    The publish delay (``uniforms[2]`` of the jitter) is the caller's. (:func:`measure_kernel`.)"""
+    status, outlier, z, r = measure_kernel(
+        np.asarray(p_true, dtype=float), np.asarray(draws.uniforms, dtype=float),
+        np.concatenate([draws.outlier_xi, draws.noise_xi]).astype(float), bool(occluded), camera.frame,
+        camera.frame_constants(dropout_prob, outlier_prob, outlier_sigma_m), noise_model.parameters(),
+        lateral_projector(camera.axis))
+    if status != MEASURED:
+        return FrameMeasurement(FRAME_STATUS[status])
+    return FrameMeasurement("measured", z, r, bool(outlier))

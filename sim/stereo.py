@@ -42,7 +42,7 @@ import numpy as np
 from harness.ball import BallParams
 from harness.estimation import FILTER_MODELS, BallKalmanFilter, FilterConfig, Measurement, StereoNoiseModel
 from harness.protocols import BallEstimate
-from harness.stereo_model import StereoCamera, draw_frame, measure_frame
+from harness.stereo_model import FRAME_STATUS, MEASURED, StereoCamera, draw_frame_arrays, measure_kernel
 from harness.validation import require_choice, require_range
 from sim.net import NetConfig, PocketGeometry, rest_surface
 
@@ -216,7 +216,9 @@ class StereoPerception:
         self.ball = ball
         self.camera = StereoCamera.from_config(cfg)
         self.filter = cfg.make_filter(ball)
-        self._noise_model = self.filter.config.stereo_noise
+        self._noise_params = self.filter.config.stereo_noise.parameters()
+        self._frame_consts = self.camera.frame_constants(cfg.dropout_prob, cfg.outlier_prob,
+                                                         cfg.outlier_sigma_m * cfg.noise_scale)
         self.reset(np.random.default_rng(0))
 
     def reset(self, rng: np.random.Generator) -> None:
@@ -261,18 +263,19 @@ class StereoPerception:
             )
             return
         cfg = self.cfg
-        draws = draw_frame(self.rng)  # the same block whatever happens to the frame
-        m = measure_frame(self.camera, draws, p_true, occluded, dropout_prob=cfg.dropout_prob,
-                          outlier_prob=cfg.outlier_prob, outlier_sigma_m=cfg.outlier_sigma_m * cfg.noise_scale,
-                          noise_model=self._noise_model)  # R: the filter's own model
-        if m.status != "measured":
-            setattr(self, m.status, getattr(self, m.status) + 1)  # occluded / out_of_view / dropped
+        u, normals = draw_frame_arrays(self.rng)  # the same block whatever happens to the frame
+        # harness.stereo_model.measure_frame in one compiled call (R: the filter's own model)
+        status, outlier, z, r = measure_kernel(np.asarray(p_true, dtype=float), u, normals, occluded,
+                                               self.camera.frame, self._frame_consts, self._noise_params,
+                                               self.camera.projector)
+        if status != MEASURED:
+            name = FRAME_STATUS[status]
+            setattr(self, name, getattr(self, name) + 1)  # occluded / out_of_view / dropped
             return
-        z, r = m.position, m.covariance
-        if m.outlier:
+        if outlier:
             self.outliers_injected += 1
             self._outlier_stamps.add(float(t))
-        avail = float(t) + cfg.latency_s + cfg.latency_jitter_s * float(draws.uniforms[2])
+        avail = float(t) + cfg.latency_s + cfg.latency_jitter_s * float(u[2])
         heapq.heappush(self._pending, (avail, self._seq, Measurement(float(t), z, r)))
         self._seq += 1
 
@@ -286,9 +289,9 @@ class StereoPerception:
             while pending and pending[0][0] <= t_now + 1e-12:
                 batch.append(heapq.heappop(pending))
             batch.sort(key=lambda item: item[2].stamp)  # capture-time order
-            update = self.filter.update
+            update = self.filter.update_values  # (z and R: capture's own arrays)
             for _, _, m in batch:
-                update(m)
+                update(m.stamp, m.z, m.R)
             self._dirty = True
         if self._dirty:
             self._cached = self.filter.estimate()

@@ -318,7 +318,7 @@ def test_proximity_absent_batch_equals_per_sample_absent():
 def test_compiled_covariance_terms_are_the_bits_of_numpys_expression():
     """harness.estimation's measurement covariance, compiled element by element, against the
     numpy expression it replaces (np.outer-like broadcast, scale, projector), on random points."""
-    from harness.estimation import StereoNoiseModel, _lateral_projector
+    from harness.estimation import StereoNoiseModel, lateral_projector
 
     noise, rng = StereoNoiseModel(), np.random.default_rng(11)
     origin, axis = np.array([-1.2, 0.0, 1.9]), np.array([math.cos(0.2), 0.0, -math.sin(0.2)])
@@ -327,7 +327,7 @@ def test_compiled_covariance_terms_are_the_bits_of_numpys_expression():
         depth = max(float(r @ axis), 0.01)
         scale = depth / noise.reference_depth_m
         sig_depth, sig_lat = noise.depth_sigma_m * scale * scale, noise.lateral_sigma_m * scale
-        expected = (r[:, None] * r[None, :]) * (sig_depth / depth) ** 2 + sig_lat * sig_lat * _lateral_projector(axis)
+        expected = (r[:, None] * r[None, :]) * (sig_depth / depth) ** 2 + sig_lat * sig_lat * lateral_projector(axis)
         np.testing.assert_array_equal(noise.covariance(z, origin, axis), expected)
 
 
