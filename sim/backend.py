@@ -424,6 +424,7 @@ class PyBulletBackend:
             p.resetBasePositionAndOrientation(fb, throw.release_pos, [0, 0, 0, 1], physicsClientId=fc)
             p.resetBaseVelocity(fb, self._staggered_release_velocity(throw), throw.spin, physicsClientId=fc)
         self._throw = throw
+        self._placed: np.ndarray | None = None  # the ball's state (13,) the compiled flight last wrote
         self._head_seen = None
         self._step_index = 0
         self.t = 0.0
@@ -466,8 +467,10 @@ class PyBulletBackend:
             switch = self.substeps + 1  # the servo has it: nothing for the PD queue
         self._frames = self.perception.frame_list(self.t, self.t + CONTROL_PERIOD_S + 1e-12)
         if self._fast and self._ball_surely_free():
+            self._placed = None
             self._free_period()
         else:
+            self._placed = None
             self._free_tick = False
             for i in range(self.substeps):
                 if i == switch:
@@ -689,9 +692,12 @@ class PyBulletBackend:
         outcome (until session 6 the gate was that sphere). A ball enters from the main world
         only clear of the floor (``FLOOR_ENTRY_M``): a floor contact in progress stays where it
         started."""
-        c = self.client
+        c, placed = self.client, self._placed
         pos, orn = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
-        vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        if placed is None:
+            vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        else:  # the compiled flight's last tick wrote them (PyBullet reports these bits)
+            vel, spin = placed[7:10].tolist(), placed[10:13].tolist()
         if not self._free_tick and pos[2] - self.ball_params.radius_m <= FLOOR_ENTRY_M:
             return False
         period, dt = CONTROL_PERIOD_S, self.dt
@@ -815,6 +821,7 @@ class PyBulletBackend:
                 self._take_joint_samples(t + 1e-12)
         self._sample_sensors()  # the tick's proximity samples at once: the ball is outside the volume
         self._place_ball(state)
+        self._placed = state  # what PyBullet now reports of the ball, but its (rounded) orientation
         self.pocket.forget_head()
 
     def _place_ball(self, state: np.ndarray) -> None:
@@ -874,15 +881,16 @@ class PyBulletBackend:
                 q, qd = self._joint_state()
                 js.sample(q, qd)
             elif servo.near_tick(due):
-                js.sample(*servo.sample(max(due, 0.0)))
+                js.sample(*servo.sample_arrays(max(due, 0.0)))  # (views: the sensor adds its noise at once)
             else:
                 js.defer(self._servo_state_at)
             due = js.next_due
         self._joint_due = due
 
-    def _servo_state_at(self, t: float) -> tuple[list[float], list[float]]:
-        """The servo's joint state (q, qd) at ``t`` (s; the trial's start for t < 0)."""
-        return self.servo.sample(max(t, 0.0))
+    def _servo_state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The servo's joint state (q, qd) (7,) at ``t`` (s; the trial's start for t < 0): views
+        valid until the servo's next sample (the joint sensor adds its noise at once)."""
+        return self.servo.sample_arrays(max(t, 0.0))
 
     def _head_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The head pose now (FK of the true joint state); remembered for
@@ -984,9 +992,12 @@ class PyBulletBackend:
         """Ground truth of this tick. The head pose is harness.robot's FK of PyBullet's joint
         state (equal to PyBullet's link state to 1e-6, tests/test_robot.py) at a quarter of the
         cost of getLinkState with forward kinematics."""
-        c = self.client
-        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
-        v, _ = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        c, placed = self.client, self._placed
+        if placed is None:
+            pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
+            v, _ = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        else:  # the compiled flight's last tick wrote them (PyBullet reports these bits)
+            pos, v = placed[0:3].tolist(), placed[7:10].copy()
         q, qd = self._joint_state()
         head_pos, head_rot = self.robot.fk(q)
         self._head_seen = (self.t, *head_pos.tolist())

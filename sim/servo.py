@@ -285,6 +285,23 @@ def _state(buf, t):
 
 
 @njit(cache=True)
+def _queue(buf, t_e, q, qd):
+    """Queue the command ``(q, qd)`` (n,) effective at ``t_e`` (s) by its effective time, after
+    any queued command of the same time (capacity checked by the caller)."""
+    n, joints, out, cmds, hist = _views(buf)
+    n_cmd, nxt = int(buf[_NCMD]), int(buf[_NEXT])
+    i = n_cmd
+    while i > nxt and cmds[i - 1, 0] > t_e:
+        i -= 1
+    for k in range(n_cmd, i, -1):
+        cmds[k, :] = cmds[k - 1, :]
+    cmds[i, 0] = t_e
+    cmds[i, 1:1 + n] = q
+    cmds[i, 1 + n:] = qd
+    buf[_NCMD] = n_cmd + 1
+
+
+@njit(cache=True)
 def _advance_state(buf, t):
     _advance(buf, t)
     return _state(buf, t)
@@ -364,20 +381,10 @@ class Servo:
         """Queue the reference ``(q, qd)`` (7,) taking effect at ``t_effective`` (s)."""
         if np.shape(q) != (self.n,) or np.shape(qd) != (self.n,):
             raise ValueError(f"servo command q and qd must be ({self.n},), got {np.shape(q)} and {np.shape(qd)}")
-        buf = self._buf
-        n_cmd, nxt = int(buf[_NCMD]), int(buf[_NEXT])
-        if n_cmd == self._cap_cmds:
+        if self._buf[_NCMD] == self._cap_cmds:
             self._allocate(self._cap_ticks, 2 * self._cap_cmds)
-            buf = self._buf
-        t_e, cmds = float(t_effective), self._cmds
-        i = n_cmd
-        while i > nxt and cmds[i - 1, 0] > t_e:  # after any queued command of the same time
-            i -= 1
-        cmds[i + 1:n_cmd + 1] = cmds[i:n_cmd].copy()
-        cmds[i, 0] = t_e
-        cmds[i, 1:1 + self.n] = q  # (numpy converts each element to a float64, as float() did)
-        cmds[i, 1 + self.n:] = qd
-        buf[_NCMD] = n_cmd + 1
+        # (float64 arrays: each element converted as float() did)
+        _queue(self._buf, float(t_effective), np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
 
     def issue(self, t_issue: float, q, qd) -> float:
         """Queue a command issued at ``t_issue``; returns its effective time (+ dead time)."""
