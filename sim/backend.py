@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from harness.ball import GRAVITY, STREAM_BALL_AERO, BallParams, aero_force_point, draw_trial_ball
+from harness.ball import GRAVITY, STREAM_BALL_AERO, BallParams, draw_trial_ball
 from harness.clock import SimulatedClock
 from harness.protocols import (
     CONTROL_PERIOD_S,
@@ -64,7 +64,7 @@ from harness.robot import load_robot
 from harness.stereo_model import STREAM_PERCEPTION
 from harness.throws import trial_rng
 from harness.validation import require_range
-from sim.compiled import arm_boxes_clear, ball_reach_and_gate, fly_ball, sight_lines_miss_boxes
+from sim.compiled import aero_force_kernel, arm_boxes_clear, ball_reach_and_gate, fly_ball, sight_lines_miss_boxes
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
@@ -264,6 +264,7 @@ class PyBulletBackend:
         self.name = cfg.name
         self.ball_params = ball or BallParams()  # nominal: what perception and the predictor know
         self.world_ball = self.ball_params  # this trial's drawn aerodynamics (reset draws it)
+        self._aero_args = self._aero_constants(self.world_ball)
         self.robot = robot or load_robot()
         self.physics_rate_hz = cfg.physics_rate_hz
         self.dt = 1.0 / cfg.physics_rate_hz
@@ -348,6 +349,7 @@ class PyBulletBackend:
             # surface for the ball (and no occluder for the rays), the gate box stands for the mesh
             self._skip_link = self._head if self.pocket.mesh else None
             self._moving_links = [link for link in self._levers if link >= 0 and link != self._skip_link]
+            self._base_box = tuple(np.array(x) for x in p.getAABB(self._robot_id, -1, physicsClientId=c))  # fixed
             limits = self.servo.limits
             self._qdd_max = np.array(limits.qdd_max, dtype=float)
             self._qd_max = np.array(limits.qd_max, dtype=float)
@@ -407,6 +409,7 @@ class PyBulletBackend:
         self.free_ticks = 0
         self.world_ball = draw_trial_ball(
             self.ball_params, trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_BALL_AERO))
+        self._aero_args = self._aero_constants(self.world_ball)
         if self._fast:  # the free-ball gate's constants (see sim.compiled.ball_reach_and_gate)
             wb = self.world_ball
             self._gate_consts = np.array([
@@ -555,14 +558,17 @@ class PyBulletBackend:
         self._cmd_qd_list = [float(x) for x in qd]
         self._cmd_t = t_effective
 
+    def _aero_constants(self, ball: BallParams) -> tuple[float, float, float, float, float]:
+        """:func:`sim.compiled.aero_force_kernel`'s constants for ``ball``: 1/2 rho A (computed as
+        :func:`harness.ball.aero_force_point` does), C_D, lift scale, radius, ``drag_scale``."""
+        q = 0.5 * ball.air_density * ball.area_m2
+        return q, ball.drag_coefficient, ball.lift_scale, ball.radius_m, self.cfg.drag_scale
+
     def _aero_force(self, v, w) -> tuple[float, float, float]:
         """Drag + Magnus on the trial's world ball at velocity ``v`` and spin ``w``, times
         ``drag_scale`` (N, world)."""
-        f = aero_force_point(v, w, self.world_ball)
-        k = self.cfg.drag_scale
-        if k == 1.0:  # 1.0 * x is x, bit for bit
-            return f
-        return (k * f[0], k * f[1], k * f[2])
+        q, drag, lift, radius, scale = self._aero_args  # (aero_force_point's bits, compiled)
+        return aero_force_kernel(v[0], v[1], v[2], w[0], w[1], w[2], q, drag, lift, radius, scale)
 
     def _staggered_release_velocity(self, throw: ThrowSpec) -> tuple[float, float, float]:
         """The ball's velocity half a step before release, v0 - a(v0) dt / 2 (m/s, world).
@@ -635,10 +641,9 @@ class PyBulletBackend:
         if self._arm_boxes is None:
             body, c = self._robot_id, self.client
             lows, highs = zip(*[p.getAABB(body, link, c) for link in self._moving_links])
-            base_lo, base_hi = p.getAABB(body, -1, c)
             # per axis the first smallest / largest over the links, as a running min / max gives
             self._arm_boxes = (np.array(list(map(min, zip(*lows)))), np.array(list(map(max, zip(*highs)))),
-                               np.array(base_lo), np.array(base_hi))
+                               *self._base_box)
         return self._arm_boxes
 
     def _sight_surely_clear(self, ball_pos) -> bool:
