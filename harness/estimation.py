@@ -258,17 +258,18 @@ def _predict_update(x: np.ndarray, cov: np.ndarray, n: int, h: float, k: float, 
                     r: np.ndarray, floor: float, gate: float):
     """One measurement's EKF step in one compiled call: :func:`_propagate_steps` (``n`` sub-steps
     of ``h`` s; 0: none), :func:`_innovation`, the gate, :func:`_fuse` -- the same kernels, so the
-    same bits as calling them one by one. Returns (verdict, x (6,), P (6, 6), S (3, 3), y (3,)):
-    ``_ACCEPTED`` with the fused state; ``_REJECTED`` (d^2 > ``gate``) or ``_NOT_INVERTIBLE``
-    (S not invertible in closed form: the caller's pseudo-inverse) with the predicted one."""
+    same bits as calling them one by one. Returns (verdict, x (6,), P (6, 6)): ``_ACCEPTED`` with
+    the fused state; ``_REJECTED`` (d^2 > ``gate``) or ``_NOT_INVERTIBLE`` (S not invertible in
+    closed form: the caller's pseudo-inverse) with the predicted one. (Two arrays returned, not
+    four: each costs a boxing.)"""
     xp, p = _propagate_steps(x, cov, n, h, k, qm)
     s, s_inv, ok, y, d2 = _innovation(xp, p, z, r, floor)
     if not ok:
-        return _NOT_INVERTIBLE, xp, p, s, y
+        return _NOT_INVERTIBLE, xp, p
     if d2 > gate:
-        return _REJECTED, xp, p, s, y
+        return _REJECTED, xp, p
     xn, pn = _fuse(xp, p, s, s_inv, y)
-    return _ACCEPTED, xn, pn, s, y
+    return _ACCEPTED, xn, pn
 
 
 _KERNELS_READY = False
@@ -549,8 +550,9 @@ class BallKalmanFilter:
         n = max(1, int(math.ceil(dt / self.max_dt - 1e-9))) if dt > 0.0 else 0
         h = dt / n if n else 0.0
         qm = _process_noise(self.q, round(h, 12)) if n else _ZERO6
-        verdict, x, p, s, y = _predict_update(self.x, self.P, n, h, self.k, qm, z, r, _R_FLOOR_M2, self.gate_chi2)
+        verdict, x, p = _predict_update(self.x, self.P, n, h, self.k, qm, z, r, _R_FLOOR_M2, self.gate_chi2)
         if verdict == _NOT_INVERTIBLE:  # not positive definite (never for a valid R): the pseudo-inverse
+            s, _, _, y, _ = _innovation(x, p, z, r, _R_FLOOR_M2)
             s_inv = np.linalg.pinv(s)
             if float(s_inv.dot(y).dot(y)) > self.gate_chi2:
                 verdict = _REJECTED

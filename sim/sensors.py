@@ -124,7 +124,7 @@ class JointSensor:
         self._m0 = 0  # grid index of the trial's first sample
         self._m = 0
         self._rng = np.random.default_rng(0)
-        self._blocks: list[np.ndarray] = []  # the trial's noise rows, drawn ahead in blocks
+        self._blocks: list[tuple[np.ndarray, np.ndarray]] = []  # the trial's noise rows (q, qd), drawn ahead in blocks
         self._source = None  # t -> (q, qd) of the deferred samples
         self._newest = -1  # index of the newest sample that reading() returned
 
@@ -155,21 +155,23 @@ class JointSensor:
     def _stamp(self, j: int) -> float:
         return self.phase_s + (self._m0 + j) * self.cfg.period_s
 
-    def _noise_row(self, j: int) -> np.ndarray:
-        """Sample ``j``'s 2 n normals: drawn ahead in blocks, the same variates in the same order
-        as one standard_normal(2 n) per sample (tests/test_sim_speed_paths.py)."""
+    def _noise_rows(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sample ``j``'s 2 n normals, as its position noise (n,) and velocity noise (n,): drawn
+        ahead in blocks, the same variates in the same order as one standard_normal(2 n) per
+        sample (tests/test_sim_speed_paths.py)."""
         b, i = divmod(j, _BLOCK)
         while len(self._blocks) <= b:
             block = self._rng.standard_normal((_BLOCK, 2 * self.n))
             block[:, : self.n] *= self.cfg.position_sigma
             block[:, self.n:] *= self.cfg.velocity_sigma
-            self._blocks.append(block)
-        return self._blocks[b][i]
+            self._blocks.append((block[:, : self.n], block[:, self.n:]))
+        q_noise, qd_noise = self._blocks[b]
+        return q_noise[i], qd_noise[i]
 
     def _evaluate(self, j: int, q, qd) -> JointReading:
-        noise = self._noise_row(j)
-        q_meas = np.asarray(q, dtype=float) + noise[: self.n]
-        qd_meas = np.asarray(qd, dtype=float) + noise[self.n:]
+        q_noise, qd_noise = self._noise_rows(j)
+        q_meas = np.asarray(q, dtype=float) + q_noise
+        qd_meas = np.asarray(qd, dtype=float) + qd_noise
         q_meas.setflags(write=False)  # handed to several observations
         qd_meas.setflags(write=False)
         reading = JointReading(stamp=self._stamp(j), q=q_meas, qd=qd_meas)

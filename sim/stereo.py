@@ -202,6 +202,11 @@ class PerceptionStats:
     reinits: int  # track re-initialisations after max_rejects consecutive gated frames
 
 
+def _capture_stamp(item: tuple[float, int, Measurement]) -> float:
+    """The capture stamp of a pending measurement (its sort key)."""
+    return item[2].stamp
+
+
 class StereoPerception:
     """Stateful per-trial perception: the simulator backend drives ``capture`` and asks
     ``estimate(t_now)`` for each control tick's observation.
@@ -288,7 +293,8 @@ class StereoPerception:
             batch = []
             while pending and pending[0][0] <= t_now + 1e-12:
                 batch.append(heapq.heappop(pending))
-            batch.sort(key=lambda item: item[2].stamp)  # capture-time order
+            if len(batch) > 1:
+                batch.sort(key=_capture_stamp)  # capture-time order
             update = self.filter.update_values  # (z and R: capture's own arrays)
             for _, _, m in batch:
                 update(m.stamp, m.z, m.R)
