@@ -23,7 +23,9 @@ the observations), compared bit for bit tick by tick, with the diagnostics per e
 Records are compared on the full step (``backend.fast_flight=false`` in both trees, the path that
 stays bit-identical; ``fast_flight``, the default since session 6, differs from it by float
 round-off). ``--current-overrides KEY=VALUE ...`` runs the current tree with those Hydra overrides
-(e.g. ``backend.fast_flight=true``: the default path's records against the baseline's full step).
+(e.g. ``backend.fast_flight=true``: the default path's records against the baseline's full step);
+``--baseline-overrides`` the baseline's (both ``backend.fast_flight=true``: the default path
+against the baseline's default path, bit for bit for a change that keeps it).
 
 ``--ball-paths N`` adds, in the current tree, the ``fast_flight`` path (``backend.fast_flight=true``)
 and the full step (``reuse_world`` on) each against the old one (both off) on the speed
@@ -251,6 +253,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--current-overrides", nargs="*", default=[], metavar="KEY=VALUE",
                     help="Hydra overrides for the current tree's runs only, e.g. backend.fast_flight=true: "
                          "an opt-in path's records against the baseline's default ones")
+    ap.add_argument("--baseline-overrides", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="Hydra overrides for the baseline tree's runs only, e.g. backend.fast_flight=true with the "
+                         "same for the current tree: the default path against the baseline's default path")
     ap.add_argument("--ball-paths", type=int, default=0, metavar="N",
                     help="also compare the fast path with the old one on N speed-benchmark sweeps (current tree)")
     ap.add_argument("--traces", type=int, default=0, metavar="N",
@@ -258,14 +263,16 @@ def main(argv: list[str] | None = None) -> int:
                          "five configurations, a fixed sweep and an observation-driven policy)")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="sim_equivalence_"))
-    base, wall_b = run_tree(args.baseline.resolve(), work / "baseline", args.trials, args.seed, args.throwers)
+    base, wall_b = run_tree(args.baseline.resolve(), work / "baseline", args.trials, args.seed, args.throwers,
+                            tuple(args.baseline_overrides))
     cur, wall_c = run_tree(args.current.resolve(), work / "current", args.trials, args.seed, args.throwers,
                            tuple(args.current_overrides))
     result = compare(base, cur)
     identical = not result["differences"] and result["n_compared"] == len(base) == len(cur) > 0
     report = {"identical": identical, "baseline_tree": str(args.baseline), "current_tree": str(args.current),
               "jobs": [c for c, _ in JOBS], "throwers": args.throwers.split(","), "trials": args.trials,
-              "seed": args.seed, "current_overrides": args.current_overrides, "wall_s": {"baseline": round(wall_b, 1), "current": round(wall_c, 1)},
+              "seed": args.seed, "current_overrides": args.current_overrides,
+              "baseline_overrides": args.baseline_overrides, "wall_s": {"baseline": round(wall_b, 1), "current": round(wall_c, 1)},
               "max_relative_difference": max_relative(result), "work_dir": str(work), **result}
     for job, j in sorted(result["per_job"].items()):
         print(f"{job}: {j['identical']}/{j['n']} identical, caught {j['caught_baseline']} -> {j['caught_current']}")
