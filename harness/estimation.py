@@ -54,6 +54,7 @@ _R_FLOOR_M2 = 1e-10  # (10 um)^2: keeps S invertible when a source reports R = 0
 _EYE6 = np.eye(6)
 _EYE3 = np.eye(3)
 _ZERO6 = np.zeros((6, 6))  # the process noise of no time
+_ZERO6.setflags(write=False)  # (read-only, as _process_noise's: the kernels' one signature)
 FILTER_MODELS = ("drag", "ballistic")
 
 
@@ -437,6 +438,7 @@ class BallKalmanFilter:
         self.init_frames = int(config.init_frames)
         self.max_rejects = int(config.max_rejects)
         self.max_dt = float(frame_period_s)
+        self._noise_h, self._noise_q = math.nan, _ZERO6  # (sub-step s, its process noise (6, 6)), see _update
         _warm_kernels()
         self.reset()
 
@@ -549,7 +551,9 @@ class BallKalmanFilter:
         dt = stamp - self.stamp  # propagate()'s sub-steps, and its process noise (> 0: stamp > last_stamp)
         n = max(1, int(math.ceil(dt / self.max_dt - 1e-9))) if dt > 0.0 else 0
         h = dt / n if n else 0.0
-        qm = _process_noise(self.q, round(h, 12)) if n else _ZERO6
+        if h != self._noise_h:  # (the process noise of the last sub-step length, kept: most frames repeat it)
+            self._noise_h, self._noise_q = h, _process_noise(self.q, round(h, 12)) if n else _ZERO6
+        qm = self._noise_q
         verdict, x, p = _predict_update(self.x, self.P, n, h, self.k, qm, z, r, _R_FLOOR_M2, self.gate_chi2)
         if verdict == _NOT_INVERTIBLE:  # not positive definite (never for a valid R): the pseudo-inverse
             s, _, _, y, _ = _innovation(x, p, z, r, _R_FLOOR_M2)

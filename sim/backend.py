@@ -412,6 +412,9 @@ class PyBulletBackend:
         self._aero_args = self._aero_constants(self.world_ball)
         if self._fast:  # the free-ball gate's constants (see sim.compiled.ball_reach_and_gate)
             wb = self.world_ball
+            # fly_ball's constants (Python floats: numba types them fastest)
+            self._fly_args = (float(GRAVITY[2]), wb.mass_kg, self._aero_q, wb.drag_coefficient, wb.lift_scale,
+                              wb.radius_m, self.cfg.drag_scale)
             self._gate_consts = np.array([
                 CONTROL_PERIOD_S, CONTROL_PERIOD_S + self.pocket.refresh_steps * self.dt, wb.mass_kg,
                 0.5 * wb.air_density * wb.area_m2, wb.drag_coefficient, wb.lift_scale, wb.radius_m,
@@ -802,10 +805,9 @@ class PyBulletBackend:
         c, ball = self.client, self._ball_id
         self._free_tick = True
         self.free_ticks += 1
-        state, out, world = self._flight_state, self._flight_out, self.world_ball
+        state, out = self._flight_state, self._flight_out
         state[0:3], state[3:7], state[7:10], state[10:13] = pos, orn, vel, spin
-        fly_ball(state, self.substeps, self.dt, GRAVITY[2], world.mass_kg, self._aero_q, world.drag_coefficient,
-                 world.lift_scale, world.radius_m, self.cfg.drag_scale, out)
+        fly_ball(state, self.substeps, self.dt, *self._fly_args, out)
         dt, frames = self.dt, self._frames
         for i in range(self.substeps):
             t_step = self.t

@@ -195,9 +195,11 @@ class JointSensor:
     def reading(self, t_now: float) -> JointReading:
         """The newest sample delivered by ``t_now`` (stamp + latency <= t_now)."""
         lat, j = self.cfg.latency_s, self._taken - 1
-        while j > 0 and not self._stamp(j) + lat <= t_now + _EPS_T:
+        phase, m0, period, limit = self.phase_s, self._m0, self.cfg.period_s, t_now + _EPS_T
+        while j > 0 and not phase + (m0 + j) * period + lat <= limit:  # (_stamp(j), inline)
             j -= 1
-        return self.reading_at_index(j)
+        reading = self._readings.get(j)
+        return self.reading_at_index(j) if reading is None else reading
 
     def reading_at_index(self, j: int) -> JointReading:
         """Sample ``j`` of the trial (0: the first, taken by :meth:`reset`; ``j`` < samples
