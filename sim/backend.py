@@ -704,8 +704,8 @@ class PyBulletBackend:
         pos, orn = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
         if placed is None:
             vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
-        else:  # the compiled flight's last tick wrote them (PyBullet reports these bits)
-            vel, spin = placed[7:10].tolist(), placed[10:13].tolist()
+        else:  # the compiled flight's last tick wrote them (PyBullet reports these bits); arrays, not
+            vel, spin = placed[7:10], placed[10:13]  # lists: numba types a list argument slowly (reflected)
         if not self._free_tick and pos[2] - self.ball_params.radius_m <= FLOOR_ENTRY_M:
             return False
         period, dt = CONTROL_PERIOD_S, self.dt
