@@ -472,11 +472,11 @@ class PyBulletBackend:
             self.servo.issue(self.t + compute, command.q, command.qd)
             switch = self.substeps + 1  # the servo has it: nothing for the PD queue
         self._frames = self.perception.frame_list(self.t, self.t + CONTROL_PERIOD_S + 1e-12)
-        if self._fast and self._ball_surely_free():
-            self._placed = None
+        free = self._fast and self._ball_surely_free()
+        self._placed = None  # (read by the gate; the compiled flight sets it again)
+        if free:
             self._free_period()
         else:
-            self._placed = None
             self._free_tick = False
             for i in range(self.substeps):
                 if i == switch:
