@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from harness.ball import GRAVITY, STREAM_BALL_AERO, BallParams, aero_force_point, draw_trial_ball
+from harness.ball import GRAVITY, STREAM_BALL_AERO, BallParams, draw_trial_ball
 from harness.clock import SimulatedClock
 from harness.protocols import (
     CONTROL_PERIOD_S,
@@ -64,7 +64,7 @@ from harness.robot import load_robot
 from harness.stereo_model import STREAM_PERCEPTION
 from harness.throws import trial_rng
 from harness.validation import require_range
-from sim.compiled import arm_boxes_clear, ball_reach_and_gate, fly_ball, sight_lines_miss_boxes
+from sim.compiled import aero_force_kernel, arm_boxes_clear, ball_reach_and_gate, fly_ball, sight_lines_miss_boxes
 from sim.stereo import PerceptionConfig, StereoPerception, pocket_blocks_ray
 from sim.sensors import JointSensor, JointSensorConfig, ProximityConfig, ProximitySensor
 from sim.net import NetConfig, PocketPhysics, load_pocket_geometry
@@ -264,6 +264,7 @@ class PyBulletBackend:
         self.name = cfg.name
         self.ball_params = ball or BallParams()  # nominal: what perception and the predictor know
         self.world_ball = self.ball_params  # this trial's drawn aerodynamics (reset draws it)
+        self._aero_args = self._aero_constants(self.world_ball)
         self.robot = robot or load_robot()
         self.physics_rate_hz = cfg.physics_rate_hz
         self.dt = 1.0 / cfg.physics_rate_hz
@@ -348,6 +349,7 @@ class PyBulletBackend:
             # surface for the ball (and no occluder for the rays), the gate box stands for the mesh
             self._skip_link = self._head if self.pocket.mesh else None
             self._moving_links = [link for link in self._levers if link >= 0 and link != self._skip_link]
+            self._base_box = tuple(np.array(x) for x in p.getAABB(self._robot_id, -1, physicsClientId=c))  # fixed
             limits = self.servo.limits
             self._qdd_max = np.array(limits.qdd_max, dtype=float)
             self._qd_max = np.array(limits.qd_max, dtype=float)
@@ -407,8 +409,12 @@ class PyBulletBackend:
         self.free_ticks = 0
         self.world_ball = draw_trial_ball(
             self.ball_params, trial_rng(throw.seed, throw.thrower, throw.trial, STREAM_BALL_AERO))
+        self._aero_args = self._aero_constants(self.world_ball)
         if self._fast:  # the free-ball gate's constants (see sim.compiled.ball_reach_and_gate)
             wb = self.world_ball
+            # fly_ball's constants (Python floats: numba types them fastest)
+            self._fly_args = (float(GRAVITY[2]), wb.mass_kg, self._aero_q, wb.drag_coefficient, wb.lift_scale,
+                              wb.radius_m, self.cfg.drag_scale)
             self._gate_consts = np.array([
                 CONTROL_PERIOD_S, CONTROL_PERIOD_S + self.pocket.refresh_steps * self.dt, wb.mass_kg,
                 0.5 * wb.air_density * wb.area_m2, wb.drag_coefficient, wb.lift_scale, wb.radius_m,
@@ -424,6 +430,7 @@ class PyBulletBackend:
             p.resetBasePositionAndOrientation(fb, throw.release_pos, [0, 0, 0, 1], physicsClientId=fc)
             p.resetBaseVelocity(fb, self._staggered_release_velocity(throw), throw.spin, physicsClientId=fc)
         self._throw = throw
+        self._placed: np.ndarray | None = None  # the ball's state (13,) the compiled flight last wrote
         self._head_seen = None
         self._step_index = 0
         self.t = 0.0
@@ -465,7 +472,9 @@ class PyBulletBackend:
             self.servo.issue(self.t + compute, command.q, command.qd)
             switch = self.substeps + 1  # the servo has it: nothing for the PD queue
         self._frames = self.perception.frame_list(self.t, self.t + CONTROL_PERIOD_S + 1e-12)
-        if self._fast and self._ball_surely_free():
+        free = self._fast and self._ball_surely_free()
+        self._placed = None  # (read by the gate; the compiled flight sets it again)
+        if free:
             self._free_period()
         else:
             self._free_tick = False
@@ -552,14 +561,17 @@ class PyBulletBackend:
         self._cmd_qd_list = [float(x) for x in qd]
         self._cmd_t = t_effective
 
+    def _aero_constants(self, ball: BallParams) -> tuple[float, float, float, float, float]:
+        """:func:`sim.compiled.aero_force_kernel`'s constants for ``ball``: 1/2 rho A (computed as
+        :func:`harness.ball.aero_force_point` does), C_D, lift scale, radius, ``drag_scale``."""
+        q = 0.5 * ball.air_density * ball.area_m2
+        return q, ball.drag_coefficient, ball.lift_scale, ball.radius_m, self.cfg.drag_scale
+
     def _aero_force(self, v, w) -> tuple[float, float, float]:
         """Drag + Magnus on the trial's world ball at velocity ``v`` and spin ``w``, times
         ``drag_scale`` (N, world)."""
-        f = aero_force_point(v, w, self.world_ball)
-        k = self.cfg.drag_scale
-        if k == 1.0:  # 1.0 * x is x, bit for bit
-            return f
-        return (k * f[0], k * f[1], k * f[2])
+        q, drag, lift, radius, scale = self._aero_args  # (aero_force_point's bits, compiled)
+        return aero_force_kernel(v[0], v[1], v[2], w[0], w[1], w[2], q, drag, lift, radius, scale)
 
     def _staggered_release_velocity(self, throw: ThrowSpec) -> tuple[float, float, float]:
         """The ball's velocity half a step before release, v0 - a(v0) dt / 2 (m/s, world).
@@ -632,10 +644,9 @@ class PyBulletBackend:
         if self._arm_boxes is None:
             body, c = self._robot_id, self.client
             lows, highs = zip(*[p.getAABB(body, link, c) for link in self._moving_links])
-            base_lo, base_hi = p.getAABB(body, -1, c)
             # per axis the first smallest / largest over the links, as a running min / max gives
             self._arm_boxes = (np.array(list(map(min, zip(*lows)))), np.array(list(map(max, zip(*highs)))),
-                               np.array(base_lo), np.array(base_hi))
+                               *self._base_box)
         return self._arm_boxes
 
     def _sight_surely_clear(self, ball_pos) -> bool:
@@ -689,9 +700,12 @@ class PyBulletBackend:
         outcome (until session 6 the gate was that sphere). A ball enters from the main world
         only clear of the floor (``FLOOR_ENTRY_M``): a floor contact in progress stays where it
         started."""
-        c = self.client
+        c, placed = self.client, self._placed
         pos, orn = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
-        vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        if placed is None:
+            vel, spin = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        else:  # the compiled flight's last tick wrote them (PyBullet reports these bits); arrays, not
+            vel, spin = placed[7:10], placed[10:13]  # lists: numba types a list argument slowly (reflected)
         if not self._free_tick and pos[2] - self.ball_params.radius_m <= FLOOR_ENTRY_M:
             return False
         period, dt = CONTROL_PERIOD_S, self.dt
@@ -791,10 +805,9 @@ class PyBulletBackend:
         c, ball = self.client, self._ball_id
         self._free_tick = True
         self.free_ticks += 1
-        state, out, world = self._flight_state, self._flight_out, self.world_ball
+        state, out = self._flight_state, self._flight_out
         state[0:3], state[3:7], state[7:10], state[10:13] = pos, orn, vel, spin
-        fly_ball(state, self.substeps, self.dt, GRAVITY[2], world.mass_kg, self._aero_q, world.drag_coefficient,
-                 world.lift_scale, world.radius_m, self.cfg.drag_scale, out)
+        fly_ball(state, self.substeps, self.dt, *self._fly_args, out)
         dt, frames = self.dt, self._frames
         for i in range(self.substeps):
             t_step = self.t
@@ -815,6 +828,7 @@ class PyBulletBackend:
                 self._take_joint_samples(t + 1e-12)
         self._sample_sensors()  # the tick's proximity samples at once: the ball is outside the volume
         self._place_ball(state)
+        self._placed = state  # what PyBullet now reports of the ball, but its (rounded) orientation
         self.pocket.forget_head()
 
     def _place_ball(self, state: np.ndarray) -> None:
@@ -874,15 +888,16 @@ class PyBulletBackend:
                 q, qd = self._joint_state()
                 js.sample(q, qd)
             elif servo.near_tick(due):
-                js.sample(*servo.sample(max(due, 0.0)))
+                js.sample(*servo.sample_arrays(max(due, 0.0)))  # (views: the sensor adds its noise at once)
             else:
                 js.defer(self._servo_state_at)
             due = js.next_due
         self._joint_due = due
 
-    def _servo_state_at(self, t: float) -> tuple[list[float], list[float]]:
-        """The servo's joint state (q, qd) at ``t`` (s; the trial's start for t < 0)."""
-        return self.servo.sample(max(t, 0.0))
+    def _servo_state_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The servo's joint state (q, qd) (7,) at ``t`` (s; the trial's start for t < 0): views
+        valid until the servo's next sample (the joint sensor adds its noise at once)."""
+        return self.servo.sample_arrays(max(t, 0.0))
 
     def _head_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """The head pose now (FK of the true joint state); remembered for
@@ -984,9 +999,12 @@ class PyBulletBackend:
         """Ground truth of this tick. The head pose is harness.robot's FK of PyBullet's joint
         state (equal to PyBullet's link state to 1e-6, tests/test_robot.py) at a quarter of the
         cost of getLinkState with forward kinematics."""
-        c = self.client
-        pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
-        v, _ = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        c, placed = self.client, self._placed
+        if placed is None:
+            pos, _ = p.getBasePositionAndOrientation(self._ball_id, physicsClientId=c)
+            v, _ = p.getBaseVelocity(self._ball_id, physicsClientId=c)
+        else:  # the compiled flight's last tick wrote them (PyBullet reports these bits)
+            pos, v = placed[0:3].tolist(), placed[7:10].copy()
         q, qd = self._joint_state()
         head_pos, head_rot = self.robot.fk(q)
         self._head_seen = (self.t, *head_pos.tolist())
