@@ -264,6 +264,25 @@ REPLAY_FROM_M = 0.3  # frame_replay starts each throw from sim's ball this far f
 REPLAY_S = 0.15  # ... and follows it this long
 
 
+def proximity_catch(trace, step_t: np.ndarray, in_volume: np.ndarray, sensor: dict) -> bool:
+    """Sim's catch criterion on a replayed ball: at each tick of sim's ``trace`` (its ``t`` (T,) s) the
+    proximity sensor reports its newest sample delivered by then (``sensor``: sim's composed
+    ``backend.proximity``, samples at m / ``rate_hz`` delivered ``latency_s`` later), each
+    sample the ball centre in the volume at the last world step ``step_t`` (N,) s at or before
+    it (``in_volume`` (N,) bool; no ball before the first); caught = in for
+    :func:`harness.metrics.hold_ticks` consecutive ticks (:func:`harness.metrics.detect_catch`).
+    So a ball that grazes the volume's edge between two samples is held, as on sim."""
+    from harness.metrics import hold_ticks, longest_run_start, sample_period
+
+    rate, latency = float(sensor["rate_hz"]), float(sensor["latency_s"])
+    if len(trace.t) < 2 or not len(step_t):
+        return False
+    sample_t = np.floor((np.asarray(trace.t) - latency) * rate + 1e-6) / rate  # newest sample delivered
+    at = np.searchsorted(step_t, sample_t + 1e-9, side="right") - 1
+    flags = (at >= 0) & in_volume[np.maximum(at, 0)]
+    return longest_run_start(flags, hold_ticks(sample_period(trace))) >= 0
+
+
 def frame_replay(sim_root: Path, trials) -> dict:
     """The emulated world's frame on sim's own motion, which no wall clock disturbs: per sim
     trial, :class:`hardware.emulate.world.World` restarted from sim's true ball at the last
@@ -277,13 +296,14 @@ def frame_replay(sim_root: Path, trials) -> dict:
     where they disagree. Then the catch itself: the emulated world with sim's mesh pocket
     (``pocket_model=mesh``) on sim's head motion (cubic / rotation splines through the ticks: the
     mesh feels the head's velocity) to the trace's end, caught when the ball centre
-    stays in the proximity volume for more than ``harness.metrics.HOLD_S`` (sim's criterion),
-    against sim's ``caught``, paired by throw."""
+    is seen by the proximity sensor for sim's hold time (:func:`proximity_catch`, sim's criterion),
+    against sim's ``caught``, paired by throw; and whether the ball is in the pocket volume when
+    sim's trace ends (``held_at_end``: sim's trial stops at its catch, so a replayed ball that the
+    sensor confirms a tick later is held but not caught)."""
     from scipy.interpolate import CubicSpline
     from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
     from harness.ball import BallParams
-    from harness.metrics import HOLD_S
     from harness.records import load_trace
 
     from hardware.emulate.world import WORLD_DT_S, World
@@ -298,6 +318,8 @@ def frame_replay(sim_root: Path, trials) -> dict:
     seed, thrower = int(trials["seed"].iloc[0]), str(trials["thrower"].iloc[0])
     spin = {(r.controller, int(r.trial)): np.array([r.spin_x, r.spin_y, r.spin_z]) for r in trials.itertuples()}
     result = {}
+    proximity = {(job.parent.name, job.name): json.loads((job / "_job.json").read_text())["config"]["backend"]["proximity"]
+                 for job in sim_root.glob("*/dead*ms")}
     for job in sorted(sim_root.glob("*/dead*ms")):
         ctrl = job.parent.name
         rows = []
@@ -326,16 +348,20 @@ def frame_replay(sim_root: Path, trials) -> dict:
                            (seed, thrower, trial))
             # the mesh feels the head's velocity: a head moving smoothly between the 75 Hz ticks
             head_pos, head_rot = CubicSpline(tr.t, tr.head_pos), RotationSpline(tr.t, Rotation.from_matrix(tr.head_rot))
-            t, held_s, mesh_caught = float(tr.t[k0]), 0.0, False
-            while t + WORLD_DT_S <= float(tr.t[-1]) and meshed.flying and not mesh_caught:
+            t, step_t, in_volume = float(tr.t[k0]), [], []
+            while t + WORLD_DT_S <= float(tr.t[-1]) and meshed.flying:
                 t += WORLD_DT_S
                 hp, hr = head_pos(t), head_rot([t]).as_matrix()[0]
                 meshed.step(WORLD_DT_S, hp, hr)
-                held_s = held_s + WORLD_DT_S if meshed.robot.in_pocket(meshed.p, hp, hr, meshed.robot.proximity_volume) else 0.0
-                mesh_caught = held_s > HOLD_S
+                step_t.append(t)
+                in_volume.append(meshed.robot.in_pocket(meshed.p, hp, hr, meshed.robot.proximity_volume))
+            mesh_caught = proximity_catch(tr, np.asarray(step_t), np.asarray(in_volume, dtype=bool),
+                                          proximity[(ctrl, job.name)])
+            # in the pocket (sim's in-pocket volume) when sim's trial ended: held, not bounced out or dropped
+            mesh_held = bool(step_t) and meshed.flying and meshed.robot.in_pocket(meshed.p, hp, hr)
             rows.append((trial, bool(frame_first), framed.frame_hits > 0, bool(entered.size),
                          framed.caught_local is not None, frameless.caught_local is not None,
-                         sim_caught[(ctrl, job.name, trial)], mesh_caught))
+                         sim_caught[(ctrl, job.name, trial)], mesh_caught, bool(tr.in_pocket[-1]), mesh_held))
         if rows:
             r = np.array([x[1:] for x in rows], dtype=bool)
             trial_ids = [x[0] for x in rows]
@@ -345,6 +371,10 @@ def frame_replay(sim_root: Path, trials) -> dict:
                 "caught_agree": int((r[:, 5] == r[:, 6]).sum()),
                 "caught_disagree": {str(trial_ids[i]): {"sim": bool(r[i, 5]), "emu_mesh": bool(r[i, 6])}
                                     for i in range(len(rows)) if r[i, 5] != r[i, 6]},
+                # the ball in the pocket at the end of sim's trace (a catch that sim's sensor
+                # confirmed at its last tick is lost to the replay if it confirms a tick later)
+                "sim_held_at_end": int(r[:, 7].sum()), "emu_held_at_end": int(r[:, 8].sum()),
+                "held_agree": int((r[:, 7] == r[:, 8]).sum()),
                 "n": len(rows), "sim_frame": int(r[:, 0].sum()), "emu_frame": int(r[:, 1].sum()),
                 "frame_agree": int((r[:, 0] == r[:, 1]).sum()),
                 "sim_entered_volume": int(r[:, 2].sum()), "emu_entered_volume": int(r[:, 3].sum()),

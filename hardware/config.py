@@ -259,7 +259,7 @@ class EmulatorConfig(_Validated):
     release_jitter_m_s: float = 0.0  # std of the emulated thrower's scatter on each velocity axis
     seed: int = 0  # emulator randomness (noise, dropouts, scatter), folded with the trial
     # the head's rigid frame (the URDF's lacrosse_frame boxes, sim's frame): a ball that strikes
-    # it is deflected (normal speed x restitution, Coulomb friction on the tangential part); false:
+    # it is deflected (hardware.emulate.world.frame_impact: restitution, Coulomb friction with spin); false:
     # the frameless pocket of sessions 3-5
     frame_contact: bool = True
     frame_restitution: float = 0.7  # as sim's backend.net.frame_restitution

@@ -5,10 +5,13 @@ the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (ex
 along their velocity from the newest bus sample) at the end of each step. The head's rigid frame
 is sim's (:func:`harness.pocket_geometry.load_frame_boxes`: the URDF's ``lacrosse_frame``
 boxes): a ball overlapping a box at the end of a step is pushed out along the contact normal
-and its velocity relative to the frame's material point there (the head's motion over the
-step) is reflected, the normal part times ``frame_restitution``, the tangential part slowed by
-Coulomb friction (``frame_friction``, at most to a stop; spin left alone), so a ball that
-strikes the rim is deflected, as sim's PyBullet frame deflects it. The pocket
+and takes the impulse of a rigid impact (:func:`frame_impact`) relative to the frame's material
+point there (the head's motion over the step): the normal part reversed times
+``frame_restitution``, Coulomb friction (``frame_friction``) against the slip of the ball's
+surface, spin included, turning the spin too, so a ball that strikes the rim is deflected and
+one that rolls into the scoop climbs it, as sim's PyBullet frame does (a frame that left the
+spin alone kept sim's rolling balls pinned at the scoop: frame_replay's 26 and 19 of 50 SQP
+catches, session 6). The pocket
 (``pocket_model``): ``mesh`` (default) is sim's compliant mesh, the same contact law
 (:func:`harness.pocket_contact.integrate_contact`, sim's ``backend.net`` material): while the
 ball centre is in the mesh's touch box, each step integrates it in the head frame at the step's
@@ -44,11 +47,12 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball, rk4_step
-from harness.pocket_contact import NetConfig, contact_substeps, front_side, integrate_contact, touch_box
+from harness.pocket_contact import SOLID_SPHERE_INERTIA, NetConfig, contact_substeps, front_side, integrate_contact, touch_box
 from harness.pocket_geometry import FrameBox, PocketGeometry, load_frame_boxes, load_pocket_geometry, sphere_box_contact
 from harness.robot import load_robot
 from harness.throws import trial_rng
@@ -61,21 +65,45 @@ from hardware.tracker.datagram import FLAG_BALL, FLAG_OCCLUDED, FLAG_RELEASE, Tr
 
 WORLD_DT_S = 0.002
 FRAME_PASSES = 3  # contact passes per step: a ball in a corner touches two boxes
+# approach speed below which a frame contact is resting (no rebound): sim's PyBullet
+# restitutionVelocityThreshold (sim/backend.py _configure_engine)
+RESTITUTION_THRESHOLD_M_S = 0.05
 _DEFAULTS = EmulatorConfig()  # backend.emulator's defaults, for a world started without them
 
 
-def frame_rebound(v_rel: np.ndarray, normal: np.ndarray, restitution: float, friction: float) -> np.ndarray:
-    """The ball's velocity (3,) m/s relative to the frame after an impact on a surface with unit
-    ``normal`` (toward the ball): an approaching normal part reversed times ``restitution``, the
-    tangential part reduced by the Coulomb impulse ``friction`` x the normal one, at most to zero;
-    a separating ball is returned as it is."""
-    vn = float(v_rel @ normal)
-    if vn >= 0.0:
-        return v_rel
-    tangential = v_rel - vn * normal
-    speed_t = float(np.linalg.norm(tangential))
-    keep = max(0.0, 1.0 - friction * (1.0 + restitution) * -vn / speed_t) if speed_t > 0.0 else 0.0
-    return keep * tangential - restitution * vn * normal
+@dataclass(frozen=True, eq=False)  # arrays
+class FrameImpact:
+    """The ball after an impact on the frame (world frame)."""
+
+    velocity: np.ndarray  # (3,) m/s
+    spin: np.ndarray  # (3,) rad/s
+
+
+def frame_impact(v: np.ndarray, spin: np.ndarray, v_point: np.ndarray, normal: np.ndarray, radius: float,
+                 restitution: float, friction: float, rest_speed: float = RESTITUTION_THRESHOLD_M_S) -> FrameImpact:
+    """A solid sphere (velocity ``v`` (3,) m/s, ``spin`` (3,) rad/s, ``radius`` m) striking a rigid
+    surface with unit ``normal`` (3,) (toward the ball) whose material point moves at ``v_point``
+    (3,): the normal impulse reverses the approach times ``restitution`` (none below
+    ``rest_speed``, a resting contact, as Bullet's restitution velocity threshold); the
+    tangential impulse acts at the contact point against the slip of the ball's *surface*
+    there (its velocity plus spin x lever), Coulomb-bounded by ``friction`` x the normal
+    impulse, at most the impulse that ends the slip (effective mass m / (1 + m r^2 / I) of a
+    solid sphere), and turns the ball's spin by its moment. A ball that rolls into a wall
+    therefore climbs it, and a sliding one is set spinning, as Bullet's contact does
+    (PyBullet resolves sim's frame). A separating ball is returned as it is."""
+    v, spin, normal = np.asarray(v, float), np.asarray(spin, float), np.asarray(normal, float)
+    lever = -radius * normal  # contact point from the ball's centre
+    u = v - v_point + np.cross(spin, lever)  # slip of the ball's surface at the contact
+    un = float(u @ normal)
+    if un >= 0.0:
+        return FrameImpact(v, spin)
+    jn = -(1.0 + (restitution if -un > rest_speed else 0.0)) * un  # normal impulse / mass, m/s
+    slip = u - un * normal
+    speed = float(np.linalg.norm(slip))
+    jt = min(friction * jn, speed / (1.0 + 1.0 / SOLID_SPHERE_INERTIA)) if speed > 0.0 else 0.0
+    tangential = -jt / speed * slip if speed > 0.0 else np.zeros(3)  # impulse / mass, m/s
+    return FrameImpact(v + jn * normal + tangential,
+                       spin + np.cross(lever, tangential) / (SOLID_SPHERE_INERTIA * radius * radius))
 
 
 def rotation_rate(r0: np.ndarray, r1: np.ndarray, dt: float) -> np.ndarray:
@@ -246,8 +274,9 @@ class World:
                     v_point = np.zeros(3)
                 else:
                     v_point = (head_pos + head_rot @ c.point - head_before[0] - head_before[1] @ c.point) / dt
-                normal = head_rot @ c.normal
-                self.v = v_point + frame_rebound(self.v - v_point, normal, self.frame_restitution, self.frame_friction)
+                impact = frame_impact(self.v, self.spin, v_point, head_rot @ c.normal, self.ball.radius_m,
+                                      self.frame_restitution, self.frame_friction)
+                self.v, self.spin = impact.velocity, impact.spin
                 local = local + c.penetration_m * c.normal
         if hit:
             self.frame_hits += 1
