@@ -236,18 +236,29 @@ def head_gaps_between(out: Path, side_a: Path, side_b: Path) -> dict:
 
 def release_offset_mm(extras) -> dict | None:
     """Measured - commanded release position (mm), mean (3,) and s.e. (3,) over the trials whose
-    release frame detected the ball (hardware records only): the frame grid's phase against the
-    release, as the tracker saw it."""
-    d = []
+    RELEASE frame detected the ball (hardware records only): the frame grid's phase against the
+    release, as the tracker saw it; and ``track``: the median error norm of the measured release
+    that a replay uses (the track flown back to the release, TrackerClient.release_fit) against the
+    commanded one, position mm and velocity mm/s (the emulated thrower has no scatter by default)."""
+    d, fit_p, fit_v = [], [], []
     for e in extras:
         e = json.loads(e) if isinstance(e, str) else (e or {})
         meas, cmd = e.get("measured_release"), e.get("commanded_release")
-        if meas and cmd and meas.get("position") is not None:
-            d.append(1000.0 * (np.asarray(meas["position"]) - np.asarray(cmd["position"])))
-    if not d:
+        if not (meas and cmd):
+            continue
+        frame = meas.get("frame", meas)  # records before the track fit: the frame's numbers at the top
+        if frame.get("position") is not None:
+            d.append(1000.0 * (np.asarray(frame["position"]) - np.asarray(cmd["position"])))
+        if meas.get("source") == "track":
+            fit_p.append(1000.0 * np.linalg.norm(np.subtract(meas["position"], cmd["position"])))
+            fit_v.append(1000.0 * np.linalg.norm(np.subtract(meas["velocity"], cmd["velocity"])))
+    if not (d or fit_p):
         return None
-    v = np.asarray(d)
-    return {"mean_mm": v.mean(axis=0).tolist(), "se_mm": (v.std(axis=0) / np.sqrt(len(v))).tolist(), "n": len(v)}
+    v = np.asarray(d).reshape(-1, 3)
+    track = {"position_err_mm_median": float(np.median(fit_p)), "velocity_err_mm_s_median": float(np.median(fit_v)),
+             "n": len(fit_p)} if fit_p else None
+    return {"mean_mm": v.mean(axis=0).tolist() if len(v) else None,
+            "se_mm": (v.std(axis=0) / np.sqrt(len(v))).tolist() if len(v) else None, "n": len(v), "track": track}
 
 
 def occluded_median(extras) -> float | None:

@@ -197,12 +197,18 @@ class CellBackend:
         mon = self.endpoint.monitor
         track = self._track_at_head()
         d = dict(self._diag)
-        rel = self.tracker.release
+        rel, fit = self.tracker.release, self.tracker.release_fit
         if rel is not None:
             def finite(v: np.ndarray) -> list | None:
                 return v.tolist() if np.all(np.isfinite(v)) else None
-            d["measured_release"] = {"position": finite(rel.position), "velocity": finite(rel.velocity),
-                                     "stamp_s": (rel.stamp_ns - t0) * 1e-9}
+            # the throw that flew: the track flown back to the release (TrackerClient.release_fit),
+            # else the RELEASE frame's own numbers; ``frame``: that frame as the tracker sent it
+            frame = {"position": finite(rel.position), "velocity": finite(rel.velocity)}
+            d["measured_release"] = {**(frame if fit is None else {"position": fit.position.tolist(),
+                                                                   "velocity": fit.velocity.tolist()}),
+                                     "source": "release_frame" if fit is None else "track",
+                                     "fit_from_s": None if fit is None else fit.from_s,
+                                     "frame": frame, "stamp_s": (rel.stamp_ns - t0) * 1e-9}
         d.update({
             "egm": egm_delta,
             "watchdog": {"trips": mon.trips, "anomalies": dict(mon.counts), "fault": mon.fault,

@@ -155,3 +155,44 @@ def test_tracker_client_fuses_only_frames_published_by_the_tick():
         client.close()
     assert fused_first == 3 and first.stamp == times[2]  # 3 frames published by 30.5 ms: the track starts
     assert client.counters["fused"] == 4 and est.stamp == times[-1]
+
+
+def test_the_measured_release_is_the_track_flown_back():
+    """The stereo tracker's RELEASE frame carries no velocity (and may detect nothing): the client's
+    ``release_fit`` is the track's estimate 0.1 s after the release flown back to it by the ball
+    model, so a recorded throw replays with the velocity that flew (tracker noise 1 mm per frame)."""
+    from hardware.config import TrackerConfig
+    from hardware.tracker.client import RELEASE_FIT_S, TrackerClient
+    from hardware.tracker.datagram import FLAG_BALL, FLAG_RELEASE, TrackerDatagram, pack
+
+    from hardware.backend import _free_udp_port
+
+    client = TrackerClient(TrackerConfig(bind_host="127.0.0.1", port=_free_udp_port(), source_host="127.0.0.1",
+                                         stale_s=1.0), BallParams())  # frames sent at once, stamped up to 0.14 s
+    client.open()
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rng = np.random.default_rng(3)
+    times = [k * 0.008 for k in range(18)]
+    t_rel = time.monotonic_ns() - int(times[-1] * 1e9)
+    try:
+        for k, (t_s, p) in enumerate(zip(times, _flight(times)), start=1):
+            noisy = p + rng.normal(0.0, 0.001, 3)
+            d = TrackerDatagram(seq=k, flags=FLAG_BALL | (FLAG_RELEASE if k == 1 else 0), n_views=2,
+                                exposure_ns=t_rel + int(t_s * 1e9), publish_ns=t_rel + int(t_s * 1e9),
+                                position=noisy, velocity=np.full(3, np.nan), covariance=np.eye(6) * 0.001**2)
+            tx.sendto(pack(d), ("127.0.0.1", client.port))
+            if k == 1:
+                deadline = time.monotonic() + 1.0
+                while client.release is None and time.monotonic() < deadline:
+                    client.poll()
+                client.start_at(client.release.stamp_ns)
+        time.sleep(0.01)
+        client.poll()
+    finally:
+        tx.close()
+        client.close()
+    assert np.all(np.isnan(client.release.velocity))  # what the RELEASE frame said
+    fit = client.release_fit
+    assert fit is not None and RELEASE_FIT_S <= fit.from_s < RELEASE_FIT_S + 0.008
+    # the flight had spin (Magnus) the fit does not know: a few cm/s
+    assert np.linalg.norm(fit.velocity - RELEASE_V) < 0.08 and np.linalg.norm(fit.position - RELEASE_P) < 0.005

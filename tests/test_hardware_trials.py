@@ -110,6 +110,8 @@ def test_whole_trials_against_the_emulators(rig):
     assert extra["fault"] is None and extra["egm"]["decode"] == 0
     meas, cmd = extra["measured_release"], extra["commanded_release"]
     assert np.linalg.norm(np.subtract(meas["position"], cmd["position"])) < 0.05  # the tracker saw this throw
+    # the release a replay uses: the track flown back to it (its RELEASE frame has no velocity of its own)
+    assert meas["source"] == "track" and np.linalg.norm(np.subtract(meas["velocity"], cmd["velocity"])) < 0.3
     assert extra["thrower_ack_s"] is not None and extra["thrower_ack_s"] < 0.5
     assert np.all(np.diff(trace.t) > 0) and abs(trace.t[-1] - 1.2) < 0.05  # paced on the wall clock
     # the rail followed the 75 Hz commands through EGM (measured vs commanded, emulator servo lag)

@@ -12,6 +12,12 @@ RELEASE frame without a detection (BALL clear: occluded or a dropout) still mark
 ``tracker.fuse="filter"`` feeds each detection's position with the position block of its
 covariance as the measurement noise into the harness's drag-aware EKF (the estimator the
 simulator uses); ``"tracker"`` passes the tracker's own (p, v, covariance) through.
+
+The throw that actually flew (:attr:`TrackerClient.release_fit`): the track's first estimate at
+least ``RELEASE_FIT_S`` after the release, flown back to the release stamp by the harness's ball
+model (:func:`harness.ball.rk4_step`, the nominal ball, no spin), so a recorded throw has a
+release velocity even when the tracker's RELEASE frame carries none (the stereo tracker's first
+frame: its velocity is a difference of two frames), and one less noisy than a single frame's.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.ball import BallParams
+from harness.ball import BallParams, rk4_step
 from harness.estimation import BallKalmanFilter, Measurement
 from harness.protocols import BallEstimate
 
@@ -30,6 +36,8 @@ from hardware.netcheck import bind_udp, resolve_host
 from hardware.tracker.datagram import FLAG_OCCLUDED, TrackerDatagram, TrackerDecodeError, unpack
 
 _SEQ_MOD = 2**32
+RELEASE_FIT_S = 0.1  # s after the release: the estimate flown back to it (module docstring)
+_FIT_STEP_S = 1.0 / 600.0
 
 
 @dataclass(frozen=True)
@@ -41,10 +49,29 @@ class Release:
     velocity: np.ndarray  # (3,) m/s (NaN: none)
 
 
+@dataclass(frozen=True)
+class ReleaseFit:
+    """The release as the track tells it (module docstring): the ball at the release stamp."""
+
+    position: np.ndarray  # (3,) m, world
+    velocity: np.ndarray  # (3,) m/s
+    from_s: float  # trial time of the estimate it was flown back from
+
+
+def fly_back(position: np.ndarray, velocity: np.ndarray, seconds: float, ball: BallParams) -> tuple[np.ndarray, np.ndarray]:
+    """The ball state (p (3,), v (3,)) ``seconds`` before (p, v) by the ball model (no spin)."""
+    n = max(1, int(np.ceil(seconds / _FIT_STEP_S - 1e-9)))
+    p, v = np.asarray(position, float), np.asarray(velocity, float)
+    for _ in range(n):
+        p, v = rk4_step(p, v, np.zeros(3), -seconds / n, ball)
+    return p, v
+
+
 class TrackerClient:
     def __init__(self, cfg: TrackerConfig, ball: BallParams, frame_rate_hz: float = 125.0):
         self.cfg = cfg
         self.source_ip = resolve_host("tracker.source_host", cfg.source_host)
+        self._ball = ball
         self._filter = BallKalmanFilter(ball, frame_period_s=1.0 / frame_rate_hz)
         self._sock = None
         self.counters: dict[str, int] = {}
@@ -67,6 +94,7 @@ class TrackerClient:
         self.counters = {k: 0 for k in ("received", "detections", "no_ball", "wrong_source", "decode",
                                         "version", "out_of_order", "stale", "fused", "occluded")}
         self.release: Release | None = None
+        self.release_fit: ReleaseFit | None = None
         self._t0_ns: int | None = None
         self._filter.reset()
         self._estimate: BallEstimate | None = None
@@ -176,6 +204,11 @@ class TrackerClient:
         else:
             self._estimate = BallEstimate(stamp=stamp, position=d.position, velocity=d.velocity,
                                           covariance=d.covariance, n_measurements=self._n_detections)
+        e = self._estimate
+        if (self.release_fit is None and e is not None and e.stamp >= RELEASE_FIT_S
+                and np.all(np.isfinite(e.position)) and np.all(np.isfinite(e.velocity))):
+            p0, v0 = fly_back(e.position, e.velocity, e.stamp, self._ball)
+            self.release_fit = ReleaseFit(p0, v0, float(e.stamp))
 
     def check_lost(self, now_ns: int) -> str | None:
         """``tracker_lost`` once no datagram arrived for ``tracker.lost_s``; else the latched fault."""
