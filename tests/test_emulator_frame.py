@@ -170,3 +170,17 @@ def test_bad_frame_config_is_refused_with_its_name():
         EmulatorConfig(frame_friction=-0.1)
     with pytest.raises(ValueError, match=r"backend\.emulator\.frame_contact must be a bool"):
         EmulatorConfig(frame_contact="yes")
+
+
+def test_the_worlds_flight_step_is_the_harness_rk4():
+    """The world's scalar RK4 (the real-time emulator's cost) gives harness.ball.rk4_step's numbers."""
+    from harness.ball import draw_trial_ball, rk4_step
+
+    from hardware.emulate.world import rk4_step_point
+
+    ball = draw_trial_ball(BallParams(), np.random.default_rng(1))
+    spin = np.array([0.0, -20.0, 3.0])
+    a = b = (np.array([3.9, 0.0, 0.7]), np.array([-4.4, 0.2, 4.6]))
+    for _ in range(400):
+        a, b = rk4_step(*a, spin, WORLD_DT_S, ball), rk4_step_point(*b, spin, WORLD_DT_S, ball)
+    np.testing.assert_allclose(np.concatenate(b), np.concatenate(a), rtol=0, atol=1e-12)

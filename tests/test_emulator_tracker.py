@@ -107,7 +107,7 @@ def test_tracker_client_fuses_the_release_frame_at_t0():
         deadline = time.monotonic() + 1.0
         while client.release is None and time.monotonic() < deadline:
             client.poll()
-        assert client.release is not None and client.release.stamp_ns == t_rel
+        assert client.release is not None and client.release.stamp_ns == t_rel, client.counters
         client.start_at(client.release.stamp_ns)
         for k, (t_s, p) in enumerate(zip(times[1:], truth), start=2):
             send(k, t_s, p, FLAG_BALL)

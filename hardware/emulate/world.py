@@ -1,6 +1,9 @@
 """The emulated ball world and stereo tracker (see hardware/emulate/__init__.py).
 
-The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`,
+The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`'s
+classical RK4 in scalar arithmetic (:func:`rk4_step_point` on the harness's scalar aero law
+:func:`harness.ball.aero_force_point`: the same numbers to round-off, ~10x faster for one ball, so
+the emulator takes less of the CPU that the real-time loop shares),
 the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (extrapolated
 along their velocity from the newest bus sample) at the end of each step. The head's rigid frame
 is sim's (:func:`harness.pocket_geometry.load_frame_boxes`: the URDF's ``lacrosse_frame``
@@ -51,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball, rk4_step
+from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball
 from harness.pocket_contact import SOLID_SPHERE_INERTIA, NetConfig, contact_substeps, front_side, integrate_contact, touch_box
 from harness.pocket_geometry import FrameBox, PocketGeometry, load_frame_boxes, load_pocket_geometry, sphere_box_contact
 from harness.robot import load_robot
@@ -104,6 +107,32 @@ def frame_impact(v: np.ndarray, spin: np.ndarray, v_point: np.ndarray, normal: n
     tangential = -jt / speed * slip if speed > 0.0 else np.zeros(3)  # impulse / mass, m/s
     return FrameImpact(v + jn * normal + tangential,
                        spin + np.cross(lever, tangential) / (SOLID_SPHERE_INERTIA * radius * radius))
+
+
+def rk4_step_point(p: np.ndarray, v: np.ndarray, spin: np.ndarray, dt: float,
+                   ball: BallParams) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`harness.ball.rk4_step` for one ball ((p, v) (3,) after ``dt`` s, ``spin`` (3,) rad/s
+    held), its stages in plain floats on :func:`harness.ball.aero_force_point` (the numpy path
+    costs ~0.5 ms a step, a quarter of the world's 2 ms real-time step)."""
+    gx, gy, gz = (float(g) for g in GRAVITY)
+    im = 1.0 / ball.mass_kg
+    w = (float(spin[0]), float(spin[1]), float(spin[2]))
+    v1 = (float(v[0]), float(v[1]), float(v[2]))
+
+    def accel(u):
+        f = aero_force_point(u, w, ball)
+        return (gx + f[0] * im, gy + f[1] * im, gz + f[2] * im)
+
+    a1 = accel(v1)
+    v2 = tuple(v1[i] + 0.5 * dt * a1[i] for i in range(3))
+    a2 = accel(v2)
+    v3 = tuple(v1[i] + 0.5 * dt * a2[i] for i in range(3))
+    a3 = accel(v3)
+    v4 = tuple(v1[i] + dt * a3[i] for i in range(3))
+    a4 = accel(v4)
+    p_next = np.array([p[i] + dt / 6.0 * (v1[i] + 2 * v2[i] + 2 * v3[i] + v4[i]) for i in range(3)])
+    v_next = np.array([v1[i] + dt / 6.0 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i]) for i in range(3)])
+    return p_next, v_next
 
 
 def rotation_rate(r0: np.ndarray, r1: np.ndarray, dt: float) -> np.ndarray:
@@ -197,6 +226,12 @@ class World:
         self.release_t: float | None = None
         lo, hi = self.robot.pocket_volume
         self.pocket_centre = 0.5 * (np.asarray(lo) + np.asarray(hi))
+        # the farthest a ball centre that touches the frame or the mesh can be from the head
+        # origin (m): beyond it (plus a step's travel) neither is tested, the ball just flies
+        corners = [float(np.linalg.norm(b.centre)) + float(np.linalg.norm(b.half_extents)) for b in self.frame]
+        if self.mesh is not None:
+            corners.append(float(max(np.linalg.norm(np.maximum(np.abs(self.mesh.box_lo), np.abs(self.mesh.box_hi))), 0.0)))
+        self._reach_m = max(corners, default=0.0) + ball.radius_m
 
     def release(self, t: float, p, v, spin, ledger_row: tuple[int, str, int] | None = None) -> None:
         """Release the ball at ``t`` (s) from ``p`` (3,) m with ``v`` (3,) m/s and ``spin`` (3,)
@@ -222,7 +257,7 @@ class World:
             return self.p.copy(), self.v.copy()
         if self.caught_local is not None:
             return self.p + self.v * h, self.v.copy()
-        return rk4_step(self.p, self.v, self.spin, h, self.ball)
+        return rk4_step_point(self.p, self.v, self.spin, h, self.ball)
 
     def step(self, dt: float, head_pos: np.ndarray | None, head_rot: np.ndarray | None) -> None:
         """Advance from ``t`` to ``t + dt``; ``head_pos`` (3,), ``head_rot`` (3, 3): the head at ``t + dt``."""
@@ -240,11 +275,12 @@ class World:
             self.p = new_p
             return
         held = None
-        if self.mesh is not None and head_pos is not None and head_before is not None:
+        near = head_pos is not None and (head_before is None or self._within_reach(head_pos, head_rot, head_before, dt))
+        if self.mesh is not None and near and head_before is not None:
             held = self.mesh.step(self.p, self.v, self.spin, np.asarray(aero_force_point(self.v, self.spin, self.ball)),
                                   head_before, self._head_before, dt)
         if held is None:
-            self.p, self.v = rk4_step(self.p, self.v, self.spin, dt, self.ball)
+            self.p, self.v = rk4_step_point(self.p, self.v, self.spin, dt, self.ball)
         else:
             self.p, self.v, self.spin = held
         if self.p[2] <= self.ball.radius_m:
@@ -252,10 +288,22 @@ class World:
             self.v = np.zeros(3)
             self.flying = False  # lies on the floor
             return
-        if head_pos is not None and self.frame:
+        if near and self.frame:
             self._strike_frame(head_pos, head_rot, head_before, dt)
         if self.mesh is None and head_pos is not None and self.robot.in_pocket(self.p, head_pos, head_rot):
             self.caught_local = head_rot.T @ (self.p - head_pos)
+
+    def _within_reach(self, head_pos: np.ndarray, head_rot: np.ndarray, head_before: tuple[np.ndarray, np.ndarray],
+                      dt: float) -> bool:
+        """Whether the ball, over this step, can come within the frame's or the mesh's reach of
+        the head: its distance from the head's origin against the reach plus the ball's travel
+        (its speed x ``dt`` and an acceleration of up to 100 g) and the head's (its
+        origin's travel and its rotation's arc at the reach). False only when neither can touch it."""
+        h0, r0 = head_before
+        cos_angle = min(1.0, max(-1.0, 0.5 * (float(np.sum(head_rot * r0)) - 1.0)))  # trace(R1 R0^T)
+        travel = (float(np.linalg.norm(self.v)) * dt + 500.0 * dt * dt + float(np.linalg.norm(head_pos - h0))
+                  + math.acos(cos_angle) * self._reach_m)
+        return float(np.linalg.norm(self.p - head_pos)) <= self._reach_m + travel + 0.01
 
     def _strike_frame(self, head_pos: np.ndarray, head_rot: np.ndarray,
                       head_before: tuple[np.ndarray, np.ndarray] | None, dt: float) -> None:
