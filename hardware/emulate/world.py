@@ -2,7 +2,7 @@
 
 The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`'s
 classical RK4 in scalar arithmetic (:func:`rk4_step_point` on the harness's scalar aero law
-:func:`harness.ball.aero_force_point`: the same numbers to round-off, ~10x faster for one ball, so
+:func:`harness.ball.aero_force_point`: the same numbers, ~20x faster for one ball, so
 the emulator takes less of the CPU that the real-time loop shares),
 the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (extrapolated
 along their velocity from the newest bus sample) at the end of each step. The head's rigid frame
@@ -230,7 +230,7 @@ class World:
         # origin (m): beyond it (plus a step's travel) neither is tested, the ball just flies
         corners = [float(np.linalg.norm(b.centre)) + float(np.linalg.norm(b.half_extents)) for b in self.frame]
         if self.mesh is not None:
-            corners.append(float(max(np.linalg.norm(np.maximum(np.abs(self.mesh.box_lo), np.abs(self.mesh.box_hi))), 0.0)))
+            corners.append(float(np.linalg.norm(np.maximum(np.abs(self.mesh.box_lo), np.abs(self.mesh.box_hi)))))
         self._reach_m = max(corners, default=0.0) + ball.radius_m
 
     def release(self, t: float, p, v, spin, ledger_row: tuple[int, str, int] | None = None) -> None:
