@@ -94,7 +94,8 @@ class TrackerClient:
         self.counters = {k: 0 for k in ("received", "detections", "no_ball", "wrong_source", "decode",
                                         "version", "out_of_order", "stale", "fused", "occluded")}
         self.release: Release | None = None
-        self.release_fit: ReleaseFit | None = None
+        self._fit_from: BallEstimate | None = None  # the estimate release_fit flies back
+        self._release_fit: ReleaseFit | None = None
         self._t0_ns: int | None = None
         self._filter.reset()
         self._estimate: BallEstimate | None = None
@@ -205,10 +206,19 @@ class TrackerClient:
             self._estimate = BallEstimate(stamp=stamp, position=d.position, velocity=d.velocity,
                                           covariance=d.covariance, n_measurements=self._n_detections)
         e = self._estimate
-        if (self.release_fit is None and e is not None and e.stamp >= RELEASE_FIT_S
+        if (self._fit_from is None and e is not None and e.stamp >= RELEASE_FIT_S
                 and np.all(np.isfinite(e.position)) and np.all(np.isfinite(e.velocity))):
+            self._fit_from = e  # flown back when asked (release_fit), after the trial: ~30 ms, not in a tick
+
+    @property
+    def release_fit(self) -> ReleaseFit | None:
+        """The release as the track tells it (module docstring); None before the track reaches
+        ``RELEASE_FIT_S``. Computed on first use (the backend asks after the trial)."""
+        e = self._fit_from
+        if e is not None and self._release_fit is None:
             p0, v0 = fly_back(e.position, e.velocity, e.stamp, self._ball)
-            self.release_fit = ReleaseFit(p0, v0, float(e.stamp))
+            self._release_fit = ReleaseFit(p0, v0, float(e.stamp))
+        return self._release_fit
 
     def check_lost(self, now_ns: int) -> str | None:
         """``tracker_lost`` once no datagram arrived for ``tracker.lost_s``; else the latched fault."""
