@@ -1,14 +1,20 @@
 """The emulated ball world and stereo tracker (see hardware/emulate/__init__.py).
 
-The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`,
+The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`'s
+classical RK4 in scalar arithmetic (:func:`rk4_step_point` on the harness's scalar aero law
+:func:`harness.ball.aero_force_point`: the same numbers, ~20x faster for one ball, so
+the emulator takes less of the CPU that the real-time loop shares),
 the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (extrapolated
 along their velocity from the newest bus sample) at the end of each step. The head's rigid frame
 is sim's (:func:`harness.pocket_geometry.load_frame_boxes`: the URDF's ``lacrosse_frame``
 boxes): a ball overlapping a box at the end of a step is pushed out along the contact normal
-and its velocity relative to the frame's material point there (the head's motion over the
-step) is reflected, the normal part times ``frame_restitution``, the tangential part slowed by
-Coulomb friction (``frame_friction``, at most to a stop; spin left alone), so a ball that
-strikes the rim is deflected, as sim's PyBullet frame deflects it. The pocket
+and takes the impulse of a rigid impact (:func:`frame_impact`) relative to the frame's material
+point there (the head's motion over the step): the normal part reversed times
+``frame_restitution``, Coulomb friction (``frame_friction``) against the slip of the ball's
+surface, spin included, turning the spin too, so a ball that strikes the rim is deflected and
+one that rolls into the scoop climbs it, as sim's PyBullet frame does (a frame that left the
+spin alone kept sim's rolling balls pinned at the scoop: frame_replay's 26 and 19 of 50 SQP
+catches, session 6). The pocket
 (``pocket_model``): ``mesh`` (default) is sim's compliant mesh, the same contact law
 (:func:`harness.pocket_contact.integrate_contact`, sim's ``backend.net`` material): while the
 ball centre is in the mesh's touch box, each step integrates it in the head frame at the step's
@@ -44,11 +50,12 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
-from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball, rk4_step
-from harness.pocket_contact import NetConfig, contact_substeps, front_side, integrate_contact, touch_box
+from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball
+from harness.pocket_contact import SOLID_SPHERE_INERTIA, NetConfig, contact_substeps, front_side, integrate_contact, touch_box
 from harness.pocket_geometry import FrameBox, PocketGeometry, load_frame_boxes, load_pocket_geometry, sphere_box_contact
 from harness.robot import load_robot
 from harness.throws import trial_rng
@@ -61,21 +68,71 @@ from hardware.tracker.datagram import FLAG_BALL, FLAG_OCCLUDED, FLAG_RELEASE, Tr
 
 WORLD_DT_S = 0.002
 FRAME_PASSES = 3  # contact passes per step: a ball in a corner touches two boxes
+# approach speed below which a frame contact is resting (no rebound): sim's PyBullet
+# restitutionVelocityThreshold (sim/backend.py _configure_engine)
+RESTITUTION_THRESHOLD_M_S = 0.05
 _DEFAULTS = EmulatorConfig()  # backend.emulator's defaults, for a world started without them
 
 
-def frame_rebound(v_rel: np.ndarray, normal: np.ndarray, restitution: float, friction: float) -> np.ndarray:
-    """The ball's velocity (3,) m/s relative to the frame after an impact on a surface with unit
-    ``normal`` (toward the ball): an approaching normal part reversed times ``restitution``, the
-    tangential part reduced by the Coulomb impulse ``friction`` x the normal one, at most to zero;
-    a separating ball is returned as it is."""
-    vn = float(v_rel @ normal)
-    if vn >= 0.0:
-        return v_rel
-    tangential = v_rel - vn * normal
-    speed_t = float(np.linalg.norm(tangential))
-    keep = max(0.0, 1.0 - friction * (1.0 + restitution) * -vn / speed_t) if speed_t > 0.0 else 0.0
-    return keep * tangential - restitution * vn * normal
+@dataclass(frozen=True, eq=False)  # arrays
+class FrameImpact:
+    """The ball after an impact on the frame (world frame)."""
+
+    velocity: np.ndarray  # (3,) m/s
+    spin: np.ndarray  # (3,) rad/s
+
+
+def frame_impact(v: np.ndarray, spin: np.ndarray, v_point: np.ndarray, normal: np.ndarray, radius: float,
+                 restitution: float, friction: float, rest_speed: float = RESTITUTION_THRESHOLD_M_S) -> FrameImpact:
+    """A solid sphere (velocity ``v`` (3,) m/s, ``spin`` (3,) rad/s, ``radius`` m) striking a rigid
+    surface with unit ``normal`` (3,) (toward the ball) whose material point moves at ``v_point``
+    (3,): the normal impulse reverses the approach times ``restitution`` (none below
+    ``rest_speed``, a resting contact, as Bullet's restitution velocity threshold); the
+    tangential impulse acts at the contact point against the slip of the ball's *surface*
+    there (its velocity plus spin x lever), Coulomb-bounded by ``friction`` x the normal
+    impulse, at most the impulse that ends the slip (effective mass m / (1 + m r^2 / I) of a
+    solid sphere), and turns the ball's spin by its moment. A ball that rolls into a wall
+    therefore climbs it, and a sliding one is set spinning, as Bullet's contact does
+    (PyBullet resolves sim's frame). A separating ball is returned as it is."""
+    v, spin, normal = np.asarray(v, float), np.asarray(spin, float), np.asarray(normal, float)
+    lever = -radius * normal  # contact point from the ball's centre
+    u = v - v_point + np.cross(spin, lever)  # slip of the ball's surface at the contact
+    un = float(u @ normal)
+    if un >= 0.0:
+        return FrameImpact(v, spin)
+    jn = -(1.0 + (restitution if -un > rest_speed else 0.0)) * un  # normal impulse / mass, m/s
+    slip = u - un * normal
+    speed = float(np.linalg.norm(slip))
+    jt = min(friction * jn, speed / (1.0 + 1.0 / SOLID_SPHERE_INERTIA)) if speed > 0.0 else 0.0
+    tangential = -jt / speed * slip if speed > 0.0 else np.zeros(3)  # impulse / mass, m/s
+    return FrameImpact(v + jn * normal + tangential,
+                       spin + np.cross(lever, tangential) / (SOLID_SPHERE_INERTIA * radius * radius))
+
+
+def rk4_step_point(p: np.ndarray, v: np.ndarray, spin: np.ndarray, dt: float,
+                   ball: BallParams) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`harness.ball.rk4_step` for one ball ((p, v) (3,) after ``dt`` s, ``spin`` (3,) rad/s
+    held), its stages in plain floats on :func:`harness.ball.aero_force_point` (the numpy path
+    costs ~0.5 ms a step, a quarter of the world's 2 ms real-time step)."""
+    gx, gy, gz = (float(g) for g in GRAVITY)
+    im = 1.0 / ball.mass_kg
+    w = (float(spin[0]), float(spin[1]), float(spin[2]))
+    v1 = (float(v[0]), float(v[1]), float(v[2]))
+
+    def accel(u):
+        f = aero_force_point(u, w, ball)
+        return (gx + f[0] * im, gy + f[1] * im, gz + f[2] * im)
+
+    a1 = accel(v1)
+    v2 = tuple(v1[i] + 0.5 * dt * a1[i] for i in range(3))
+    a2 = accel(v2)
+    v3 = tuple(v1[i] + 0.5 * dt * a2[i] for i in range(3))
+    a3 = accel(v3)
+    v4 = tuple(v1[i] + dt * a3[i] for i in range(3))
+    a4 = accel(v4)
+    p_next = np.array([p[i] + dt / 6.0 * (v1[i] + 2 * v2[i] + 2 * v3[i] + v4[i]) for i in range(3)])
+    v_next = np.array([v1[i] + dt / 6.0 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i]) for i in range(3)])
+    return p_next, v_next
 
 
 def rotation_rate(r0: np.ndarray, r1: np.ndarray, dt: float) -> np.ndarray:
@@ -169,6 +226,12 @@ class World:
         self.release_t: float | None = None
         lo, hi = self.robot.pocket_volume
         self.pocket_centre = 0.5 * (np.asarray(lo) + np.asarray(hi))
+        # the farthest a ball centre that touches the frame or the mesh can be from the head
+        # origin (m): beyond it (plus a step's travel) neither is tested, the ball just flies
+        corners = [float(np.linalg.norm(b.centre)) + float(np.linalg.norm(b.half_extents)) for b in self.frame]
+        if self.mesh is not None:
+            corners.append(float(np.linalg.norm(np.maximum(np.abs(self.mesh.box_lo), np.abs(self.mesh.box_hi)))))
+        self._reach_m = max(corners, default=0.0) + ball.radius_m
 
     def release(self, t: float, p, v, spin, ledger_row: tuple[int, str, int] | None = None) -> None:
         """Release the ball at ``t`` (s) from ``p`` (3,) m with ``v`` (3,) m/s and ``spin`` (3,)
@@ -194,7 +257,7 @@ class World:
             return self.p.copy(), self.v.copy()
         if self.caught_local is not None:
             return self.p + self.v * h, self.v.copy()
-        return rk4_step(self.p, self.v, self.spin, h, self.ball)
+        return rk4_step_point(self.p, self.v, self.spin, h, self.ball)
 
     def step(self, dt: float, head_pos: np.ndarray | None, head_rot: np.ndarray | None) -> None:
         """Advance from ``t`` to ``t + dt``; ``head_pos`` (3,), ``head_rot`` (3, 3): the head at ``t + dt``."""
@@ -212,11 +275,12 @@ class World:
             self.p = new_p
             return
         held = None
-        if self.mesh is not None and head_pos is not None and head_before is not None:
+        near = head_pos is not None and (head_before is None or self._within_reach(head_pos, head_rot, head_before, dt))
+        if self.mesh is not None and near and head_before is not None:
             held = self.mesh.step(self.p, self.v, self.spin, np.asarray(aero_force_point(self.v, self.spin, self.ball)),
                                   head_before, self._head_before, dt)
         if held is None:
-            self.p, self.v = rk4_step(self.p, self.v, self.spin, dt, self.ball)
+            self.p, self.v = rk4_step_point(self.p, self.v, self.spin, dt, self.ball)
         else:
             self.p, self.v, self.spin = held
         if self.p[2] <= self.ball.radius_m:
@@ -224,10 +288,22 @@ class World:
             self.v = np.zeros(3)
             self.flying = False  # lies on the floor
             return
-        if head_pos is not None and self.frame:
+        if near and self.frame:
             self._strike_frame(head_pos, head_rot, head_before, dt)
         if self.mesh is None and head_pos is not None and self.robot.in_pocket(self.p, head_pos, head_rot):
             self.caught_local = head_rot.T @ (self.p - head_pos)
+
+    def _within_reach(self, head_pos: np.ndarray, head_rot: np.ndarray, head_before: tuple[np.ndarray, np.ndarray],
+                      dt: float) -> bool:
+        """Whether the ball, over this step, can come within the frame's or the mesh's reach of
+        the head: its distance from the head's origin against the reach plus the ball's travel
+        (its speed x ``dt`` and an acceleration of up to 100 g) and the head's (its
+        origin's travel and its rotation's arc at the reach). False only when neither can touch it."""
+        h0, r0 = head_before
+        cos_angle = min(1.0, max(-1.0, 0.5 * (float(np.sum(head_rot * r0)) - 1.0)))  # trace(R1 R0^T)
+        travel = (float(np.linalg.norm(self.v)) * dt + 500.0 * dt * dt + float(np.linalg.norm(head_pos - h0))
+                  + math.acos(cos_angle) * self._reach_m)
+        return float(np.linalg.norm(self.p - head_pos)) <= self._reach_m + travel + 0.01
 
     def _strike_frame(self, head_pos: np.ndarray, head_rot: np.ndarray,
                       head_before: tuple[np.ndarray, np.ndarray] | None, dt: float) -> None:
@@ -246,8 +322,9 @@ class World:
                     v_point = np.zeros(3)
                 else:
                     v_point = (head_pos + head_rot @ c.point - head_before[0] - head_before[1] @ c.point) / dt
-                normal = head_rot @ c.normal
-                self.v = v_point + frame_rebound(self.v - v_point, normal, self.frame_restitution, self.frame_friction)
+                impact = frame_impact(self.v, self.spin, v_point, head_rot @ c.normal, self.ball.radius_m,
+                                      self.frame_restitution, self.frame_friction)
+                self.v, self.spin = impact.velocity, impact.spin
                 local = local + c.penetration_m * c.normal
         if hit:
             self.frame_hits += 1
