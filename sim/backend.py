@@ -423,6 +423,7 @@ class PyBulletBackend:
         q0 = self.robot.home if q0 is None else np.asarray(q0, dtype=float)
         for j, qj in zip(self._joints, q0):
             p.resetJointState(self._robot_id, j, float(qj), 0.0, physicsClientId=c)
+        self._arm_boxes = None  # the previous trial's last pose is no bound on this one's
         p.resetBasePositionAndOrientation(self._ball_id, throw.release_pos, [0, 0, 0, 1], physicsClientId=c)
         p.resetBaseVelocity(self._ball_id, self._staggered_release_velocity(throw), throw.spin, physicsClientId=c)
         if self._fast:  # the same calls, so the same internal state (a copy would round the orientation)

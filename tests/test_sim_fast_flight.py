@@ -266,3 +266,20 @@ def test_free_gate_box_holds_every_ball_the_mesh_can_touch():
             touched[side] += 1
             assert np.all(point >= lo) and np.all(point <= hi), (point, side)
     assert touched[1] > 300 and touched[-1] > 300, touched
+
+
+def test_a_reused_world_bounds_a_new_trial_by_its_own_arm_pose():
+    """``reset`` poses the arm at home: the robot boxes the free-flight gate uses are read again,
+    not the previous trial's last pose (a stale box is no bound on where the arm is)."""
+    backend = PyBulletBackend(SimConfig(), robot=ROBOT)
+    try:
+        backend.reset(THROWS[0])
+        home = [b.copy() for b in backend._boxes()]
+        for k in range(60):
+            backend.step(sweep(k), compute_time_s=0.001)
+        assert not np.allclose(backend._boxes()[1], home[1])  # the sweep moved the arm
+        backend.reset(THROWS[1])
+        for got, want in zip(backend._boxes(), home):
+            np.testing.assert_array_equal(got, want)
+    finally:
+        backend.close()
