@@ -120,7 +120,7 @@ class SimConfig:
     # world near the floor) and pose the arm in the main world only where something reads it
     # (occlusion ray casts at camera frames).
     # reuse_world: reset the loaded world between trials instead of reloading it.
-    # fast_flight is on: 1.6-1.8x the full step in two runs (sim_speed.json); the ball's state differs
+    # fast_flight is on: 1.6-1.9x the full step across runs (sim_speed.json); the ball's state differs
     # from the full path's by float round-off (~1e-13 m), every outcome the same (900 paired study
     # trials, sim and sim_shifted, 0 flips; sim_equivalence.py); the committed study's records were
     # made with fast_flight=false. reuse_world is bit-identical: on.

@@ -19,7 +19,7 @@ name: sim
 #   solver_iterations       Bullet's constraint solver iterations per step
 #   drag_scale              x the aerodynamic force (sim_shifted changes it)
 #   fast_flight             speed path (servo arm, on): the ball stepped without the robot's world while it surely
-#                           cannot reach the robot; 1.6-1.8x the full step, the same outcomes, floats differ at round-off
+#                           cannot reach the robot; 1.6-1.9x the full step, the same outcomes, floats differ at round-off
 #   reuse_world             reset the loaded world between trials instead of reloading it (bit-identical; on)
 # perception (sim/stereo.py):
 #   perfect                 true: the estimate is the ground truth (debugging)
