@@ -4,7 +4,6 @@ count is known, and the trace divergence of a flipped trial."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import json
 from pathlib import Path
 
@@ -12,16 +11,13 @@ import numpy as np
 import pytest
 
 from harness.stats import clopper_pearson
+from tests.benchmark_module import load_benchmark
 from tests.test_reports import make_record, make_trace, write_job
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("paired_agreement", ROOT / "benchmarks" / "paired_agreement.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("paired_agreement")
 
 
 def _run(path: Path, caught: list[bool]) -> Path:

@@ -5,8 +5,6 @@ mirror is refused."""
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import pytest
@@ -14,16 +12,14 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from harness.config import register
+from tests.benchmark_module import load_benchmark
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
 def parity():
-    spec = importlib.util.spec_from_file_location("hw_parity", ROOT / "benchmarks" / "hw_parity.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["hw_parity"] = module
-    spec.loader.exec_module(module)
+    module = load_benchmark("hw_parity")
     register()
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         yield module

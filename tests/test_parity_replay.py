@@ -5,9 +5,6 @@ volume's edge between two samples does not undo a catch, one the sensor sees doe
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -15,18 +12,14 @@ import pytest
 
 from harness.metrics import hold_ticks
 from harness.protocols import CONTROL_PERIOD_S
+from tests.benchmark_module import load_benchmark
 
-ROOT = Path(__file__).resolve().parent.parent
 SENSOR = {"rate_hz": 500.0, "latency_s": 0.004}
 
 
 @pytest.fixture(scope="module")
 def parity():
-    spec = importlib.util.spec_from_file_location("hw_parity_replay", ROOT / "benchmarks" / "hw_parity.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["hw_parity_replay"] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_benchmark("hw_parity")
 
 
 def _replay(ticks: int, entry_s: float, out: tuple[float, float] | None = None):
