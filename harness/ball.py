@@ -183,6 +183,32 @@ def rk4_step(
     return p_next, v_next
 
 
+def rk4_step_point(p: np.ndarray, v: np.ndarray, spin: np.ndarray, dt: float,
+                   ball: BallParams) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`rk4_step` for one ball ((p, v) (3,) after ``dt`` s, ``spin`` (3,) rad/s held), its
+    stages in plain floats on :func:`aero_force_point`: ~22 us a step against the numpy path's
+    ~0.5 ms (the emulated world's 2 ms real-time step, ``hardware/emulate/world.py``)."""
+    gx, gy, gz = (float(g) for g in GRAVITY)
+    im = 1.0 / ball.mass_kg
+    w = (float(spin[0]), float(spin[1]), float(spin[2]))
+    v1 = (float(v[0]), float(v[1]), float(v[2]))
+
+    def accel(u):
+        f = aero_force_point(u, w, ball)
+        return (gx + f[0] * im, gy + f[1] * im, gz + f[2] * im)
+
+    a1 = accel(v1)
+    v2 = tuple(v1[i] + 0.5 * dt * a1[i] for i in range(3))
+    a2 = accel(v2)
+    v3 = tuple(v1[i] + 0.5 * dt * a2[i] for i in range(3))
+    a3 = accel(v3)
+    v4 = tuple(v1[i] + dt * a3[i] for i in range(3))
+    a4 = accel(v4)
+    p_next = np.array([p[i] + dt / 6.0 * (v1[i] + 2 * v2[i] + 2 * v3[i] + v4[i]) for i in range(3)])
+    v_next = np.array([v1[i] + dt / 6.0 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i]) for i in range(3)])
+    return p_next, v_next
+
+
 def integrate(
     p0: np.ndarray,
     v0: np.ndarray,

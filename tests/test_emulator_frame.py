@@ -173,10 +173,8 @@ def test_bad_frame_config_is_refused_with_its_name():
 
 
 def test_the_worlds_flight_step_is_the_harness_rk4():
-    """The world's scalar RK4 (the real-time emulator's cost) gives harness.ball.rk4_step's numbers."""
-    from harness.ball import draw_trial_ball, rk4_step
-
-    from hardware.emulate.world import rk4_step_point
+    """The scalar RK4 the emulated world flies its ball with gives harness.ball.rk4_step's numbers."""
+    from harness.ball import draw_trial_ball, rk4_step, rk4_step_point
 
     ball = draw_trial_ball(BallParams(), np.random.default_rng(1))
     spin = np.array([0.0, -20.0, 3.0])

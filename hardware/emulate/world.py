@@ -1,7 +1,7 @@
 """The emulated ball world and stereo tracker (see hardware/emulate/__init__.py).
 
 The world steps at 500 Hz: the ball from the thrower's release by :func:`harness.ball.rk4_step`'s
-classical RK4 in scalar arithmetic (:func:`rk4_step_point` on the harness's scalar aero law
+classical RK4 in scalar arithmetic (:func:`harness.ball.rk4_step_point` on the harness's scalar aero law
 :func:`harness.ball.aero_force_point`: the same numbers, ~20x faster for one ball, so
 the emulator takes less of the CPU that the real-time loop shares),
 the head by :meth:`harness.robot.RobotModel.fk` of the EGM emulator's joints (extrapolated
@@ -54,7 +54,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball
+from harness.ball import GRAVITY, STREAM_BALL_AERO, AeroVariation, BallParams, aero_force_point, draw_trial_ball, rk4_step_point
 from harness.pocket_contact import SOLID_SPHERE_INERTIA, NetConfig, contact_substeps, front_side, integrate_contact, touch_box
 from harness.pocket_geometry import FrameBox, PocketGeometry, load_frame_boxes, load_pocket_geometry, sphere_box_contact
 from harness.robot import load_robot
@@ -107,32 +107,6 @@ def frame_impact(v: np.ndarray, spin: np.ndarray, v_point: np.ndarray, normal: n
     tangential = -jt / speed * slip if speed > 0.0 else np.zeros(3)  # impulse / mass, m/s
     return FrameImpact(v + jn * normal + tangential,
                        spin + np.cross(lever, tangential) / (SOLID_SPHERE_INERTIA * radius * radius))
-
-
-def rk4_step_point(p: np.ndarray, v: np.ndarray, spin: np.ndarray, dt: float,
-                   ball: BallParams) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`harness.ball.rk4_step` for one ball ((p, v) (3,) after ``dt`` s, ``spin`` (3,) rad/s
-    held), its stages in plain floats on :func:`harness.ball.aero_force_point` (the numpy path
-    costs ~0.5 ms a step, a quarter of the world's 2 ms real-time step)."""
-    gx, gy, gz = (float(g) for g in GRAVITY)
-    im = 1.0 / ball.mass_kg
-    w = (float(spin[0]), float(spin[1]), float(spin[2]))
-    v1 = (float(v[0]), float(v[1]), float(v[2]))
-
-    def accel(u):
-        f = aero_force_point(u, w, ball)
-        return (gx + f[0] * im, gy + f[1] * im, gz + f[2] * im)
-
-    a1 = accel(v1)
-    v2 = tuple(v1[i] + 0.5 * dt * a1[i] for i in range(3))
-    a2 = accel(v2)
-    v3 = tuple(v1[i] + 0.5 * dt * a2[i] for i in range(3))
-    a3 = accel(v3)
-    v4 = tuple(v1[i] + dt * a3[i] for i in range(3))
-    a4 = accel(v4)
-    p_next = np.array([p[i] + dt / 6.0 * (v1[i] + 2 * v2[i] + 2 * v3[i] + v4[i]) for i in range(3)])
-    v_next = np.array([v1[i] + dt / 6.0 * (a1[i] + 2 * a2[i] + 2 * a3[i] + a4[i]) for i in range(3)])
-    return p_next, v_next
 
 
 def rotation_rate(r0: np.ndarray, r1: np.ndarray, dt: float) -> np.ndarray:
