@@ -228,6 +228,7 @@ class CellBackend:
             d["ball_aero"] = {"drag_coefficient": ball.drag_coefficient, "lift_scale": ball.lift_scale,
                               "drag_scale": 1.0}
             emu = self.cfg.emulator  # the emulated servo, keyed as sim's extra.timing.actuator
+            d["emulated_pocket"] = emu.pocket_model  # what a catch means here (reports' parity section)
             d["timing"] = {"actuator": {"model": "emulator", "dead_time_s": emu.dead_time_s,
                                         "bandwidth_hz": emu.bandwidth_hz, "damping": emu.damping,
                                         "jerk_limit_scale": emu.jerk_limit_scale,

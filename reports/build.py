@@ -173,11 +173,12 @@ def _parity(doc: Doc, trials: pd.DataFrame, out_dir: Path) -> None:
     doc.heading(1, "Sim vs hardware parity")
     doc.para("The same reachable throws (seed, thrower, trial) of one controller on a simulated backend and on "
              "`hardware` (the loopback emulators, or the cell) with the same actuator dead time "
-             "(`extra.timing.actuator.dead_time_s`). The emulated pocket is kinematic (a catch = the ball "
-             "centre entered the pocket volume), so hardware's catch is compared with sim's *entered the "
-             "pocket* (caught, bounce_out or dropped); sim caught minus entered is the compliant mesh's "
-             "extra failures. Inside each other's CI: each rate against the other's Clopper–Pearson 95% "
-             "interval; p_value: exact McNemar, sim entered vs hardware caught. Head gap: |head_sim − "
+             "(`extra.timing.actuator.dead_time_s`). Hardware's catch is compared with sim's catch (*compared "
+             "with*): the emulated head has sim's frame and compliant mesh pocket (`backend.emulator."
+             "pocket_model=mesh`, `extra.emulated_pocket`); records of the emulator's kinematic pocket, which "
+             "holds every ball that reaches the pocket volume, are compared with sim's *entered the pocket* "
+             "(caught, bounce_out or dropped) instead. Inside each other's CI: each rate against the other's "
+             "Clopper–Pearson 95% interval; p_value: exact McNemar of the compared pair. Head gap: |head_sim − "
              "head_hw| when the ball first entered sim's pocket (else hardware's), both by FK of the "
              "measured joints from the saved trajectories. Dead-time cost: catch-rate points lost "
              "against the smallest dead time of the same controller (sim: its catch rate).")  # fmt: skip

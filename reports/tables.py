@@ -415,11 +415,11 @@ def write_table(out_dir: Path, name: str, table: pd.DataFrame, caption: str | No
 # --------------------------------------------------------------------------------------------
 
 PARITY_HARDWARE = "hardware"
-# the ball was in the pocket at some tick (the emulated cell's catch is exactly that: its pocket
-# is kinematic, so sim's bounce-outs and drops are the compliant mesh's extra failures)
+# the ball was in the pocket at some tick (what the emulator's kinematic pocket counts as a catch:
+# sim's bounce-outs and drops are then the compliant mesh's extra failures)
 ENTERED_OUTCOMES = ("caught", "bounce_out", "dropped")
 PARITY_COLUMNS = ["controller", "condition", "thrower", "sim_backend", "dead_time_ms", "n", "sim_caught",
-                  "sim_entered", "hw_caught", "hw_inside_sim_ci", "sim_inside_hw_ci", "p_value",
+                  "sim_entered", "hw_caught", "compared_with", "hw_inside_sim_ci", "sim_inside_hw_ci", "p_value",
                   "head_gap_mm_median", "head_gap_n", "sim_dead_time_cost_pts", "hw_dead_time_cost_pts"]
 
 
@@ -433,6 +433,18 @@ def actuator_dead_time_s(extra: str) -> float:
         return float(value) if value is not None else math.nan
     except (ValueError, TypeError, AttributeError):
         return math.nan
+
+
+def emulated_pocket_model(extra: str) -> str:
+    """The emulated head's pocket a hardware record was caught in (``extra.emulated_pocket``:
+    "mesh", sim's compliant mesh and the emulator's default since session 6, or "kinematic", which
+    holds every ball that reaches the pocket volume); "mesh" when absent (a real cell: its own net)."""
+    import json
+
+    try:
+        return str(json.loads(extra or "{}").get("emulated_pocket", "mesh"))
+    except (ValueError, TypeError, AttributeError):
+        return "mesh"
 
 
 def head_gap_at_entry_m(sim, hw, fk) -> float:
@@ -470,9 +482,11 @@ def _saved_trace_gap(sim_row, hw_row) -> float:
 def parity_table(trials: pd.DataFrame, head_gap=_saved_trace_gap) -> pd.DataFrame:
     """Sim vs hardware on the same throws: per (controller, condition, sim backend) with
     hardware trials of the same (seed, thrower, trial) and the same actuator dead time, the
-    reachable pairs' counts (sim caught, sim entered the pocket, hardware caught), whether the
-    hardware rate lies inside sim-entered's Clopper-Pearson 95 % interval and the reverse, the
-    exact McNemar p of sim-entered vs hardware, the median of ``head_gap(sim_row, hw_row)`` (m ->
+    reachable pairs' counts (sim caught, sim entered the pocket, hardware caught), the sim side
+    hardware's catch is compared with (``compared_with``: sim caught, or sim entered when the
+    hardware records were caught by the emulator's kinematic pocket, :func:`emulated_pocket_model`),
+    whether the hardware rate lies inside that side's Clopper-Pearson 95 % interval and the reverse,
+    their exact McNemar p, the median of ``head_gap(sim_row, hw_row)`` (m ->
     mm) over the pairs where it is finite, and what the dead time costs each side in catch-rate
     points against the smallest dead time of the same controller, sim backend and thrower (sim:
     its catch rate). Empty without such pairs."""
@@ -493,8 +507,10 @@ def parity_table(trials: pd.DataFrame, head_gap=_saved_trace_gap) -> pd.DataFram
             sim_caught = g["caught_s"].astype(bool).to_numpy()
             entered = g["outcome_s"].isin(ENTERED_OUTCOMES).to_numpy()
             hw_caught = g["caught_h"].astype(bool).to_numpy()
+            kinematic = any(emulated_pocket_model(e) == "kinematic" for e in g.get("extra_h", []))
+            compared = entered if kinematic else sim_caught
             n = len(g)
-            lo_s, hi_s = clopper_pearson(int(entered.sum()), n)
+            lo_s, hi_s = clopper_pearson(int(compared.sum()), n)
             lo_h, hi_h = clopper_pearson(int(hw_caught.sum()), n)
             gaps = []
             for _, r in g.iterrows():
@@ -507,10 +523,10 @@ def parity_table(trials: pd.DataFrame, head_gap=_saved_trace_gap) -> pd.DataFram
                 "controller": ctrl, "condition": cond, "thrower": thrower, "sim_backend": sim_backend,
                 "dead_time_ms": 1000.0 * float(g["_dead_s"].iloc[0]), "n": n,
                 "sim_caught": int(sim_caught.sum()), "sim_entered": int(entered.sum()),
-                "hw_caught": int(hw_caught.sum()),
+                "hw_caught": int(hw_caught.sum()), "compared_with": "sim_entered" if kinematic else "sim_caught",
                 "hw_inside_sim_ci": bool(lo_s <= hw_caught.mean() <= hi_s),
-                "sim_inside_hw_ci": bool(lo_h <= entered.mean() <= hi_h),
-                "p_value": paired_table(entered, hw_caught).p_value,
+                "sim_inside_hw_ci": bool(lo_h <= compared.mean() <= hi_h),
+                "p_value": paired_table(compared, hw_caught).p_value,
                 "head_gap_mm_median": 1000.0 * float(np.median(finite)) if finite.size else math.nan,
                 "head_gap_n": int(finite.size),
             })
@@ -540,7 +556,7 @@ def parity_display(table: pd.DataFrame) -> pd.DataFrame:
         rows.append({
             "controller": r.controller, "sim backend": r.sim_backend, "dead time ms": f"{r.dead_time_ms:g}",
             "sim caught": cell(r.sim_caught, r.n), "sim entered pocket": cell(r.sim_entered, r.n),
-            "hardware caught": cell(r.hw_caught, r.n),
+            "hardware caught": cell(r.hw_caught, r.n), "compared with": r.compared_with.replace("_", " "),
             "inside each other's CI": inside.get((r.hw_inside_sim_ci, r.sim_inside_hw_ci), "neither"),
             "p_value": r.p_value,
             "median head gap at entry (mm)": DASH if not math.isfinite(r.head_gap_mm_median)

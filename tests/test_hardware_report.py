@@ -47,11 +47,11 @@ OUTCOMES = {
 }
 
 
-def _write(root, backend: str, dead: float) -> None:
+def _write(root, backend: str, dead: float, pocket: str | None = None) -> None:
     run = root / backend / "sqp" / f"dead{round(dead * 1000)}ms"
     rr = RunRecords(run, "h", identity={"overrides": {"parity.dead_time_s": f"{dead:g}"}})
     for trial, outcome in enumerate(OUTCOMES[(backend, dead)]):
-        extra = {"timing": {"actuator": {"dead_time_s": dead}}}
+        extra = {"timing": {"actuator": {"dead_time_s": dead}}} | ({"emulated_pocket": pocket} if pocket else {})
         rec = make_record("sqp", "mechanical", backend, 0, trial, outcome=outcome, caught=outcome == "caught",
                           reachable=True, extra=json.dumps(extra))
         entered = outcome in ("caught", "bounce_out")
@@ -79,6 +79,7 @@ def test_parity_section_from_sim_and_hardware_records(tmp_path):
     # sim: caught 4, entered 5 (a bounce-out); hardware 5; then 2 / 3 vs 2 at 40 ms
     assert (zero.sim_caught, zero.sim_entered, zero.hw_caught) == (4, 5, 5)
     assert (forty.sim_caught, forty.sim_entered, forty.hw_caught) == (2, 3, 2)
+    assert zero.compared_with == "sim_caught"  # the mesh pocket (no extra.emulated_pocket: the default)
     assert zero.hw_inside_sim_ci and zero.sim_inside_hw_ci and zero.p_value == 1.0
     assert math.isnan(zero.sim_dead_time_cost_pts)
     assert math.isclose(forty.sim_dead_time_cost_pts, 100 * (4 - 2) / N)
@@ -97,3 +98,17 @@ def test_no_parity_section_without_hardware_records(tmp_path):
     assert parity_table(data.trials).empty
     build_report(data, tmp_path / "report", Options(formats=("md",), gifs=False))
     assert "Sim vs hardware parity" not in (tmp_path / "report" / "report.md").read_text()
+
+
+def test_a_kinematic_emulated_pocket_is_compared_with_sims_entries(tmp_path):
+    """Records caught by the emulator's kinematic pocket (every ball that reaches the volume is
+    held) are compared with sim's *entered*, the mesh's with sim's *caught*."""
+    by_pocket = {}
+    for pocket in ("kinematic", "mesh"):
+        root = tmp_path / pocket
+        _write(root, "sim", 0.0)
+        _write(root, "hardware", 0.0, pocket=pocket)
+        by_pocket[pocket] = parity_table(load_dirs([root / "sim", root / "hardware"]).trials).iloc[0]
+    assert by_pocket["kinematic"].compared_with == "sim_entered"
+    assert by_pocket["mesh"].compared_with == "sim_caught"
+    assert by_pocket["kinematic"].hw_caught == by_pocket["kinematic"].sim_entered == 5
