@@ -217,7 +217,9 @@ def integrate(
     params: BallParams,
     max_dt: float = 1.0 / 600.0,
 ) -> BallPath:
-    """The flight's states (T, 3) at increasing ``times`` (T,) s, relative to the state at 0.
+    """The flight's states (T, 3) at ``times`` (T,) s, relative to the state at 0, visited in
+    turn (increasing for a flight; a negative time integrates backwards, e.g. a tracked ball
+    flown back to its release).
 
     RK4 with sub-steps no longer than ``max_dt``.
     """
@@ -230,8 +232,8 @@ def integrate(
     t = 0.0
     for i, target in enumerate(times):
         span = target - t
-        if span > 0:
-            n = max(1, int(np.ceil(span / max_dt - 1e-9)))  # >= 1: a tiny span must not divide by 0
+        if span != 0:
+            n = max(1, int(np.ceil(abs(span) / max_dt - 1e-9)))  # >= 1: a tiny span must not divide by 0
             h = span / n
             for _ in range(n):
                 p, v = rk4_step(p, v, spin, h, params)

@@ -319,3 +319,17 @@ def test_trial_ball_draws_replay_differ_and_stay_in_the_spread():
     assert draw_trial_ball(fixed, np.random.default_rng(1)).drag_coefficient == 0.48
     with pytest.raises(ValueError, match=r"ball\.variation\.drag_coefficient_max must be in \[0\.6, 2\], got 0\.5"):
         AeroVariation(drag_coefficient_min=0.6, drag_coefficient_max=0.5)
+
+
+def test_integrate_flies_a_ball_back_to_where_it_came_from():
+    """A negative time integrates backwards (the tracker client's release fit): forward 0.3 s then
+    back to 0 returns the start to the integrator's accuracy."""
+    from harness.ball import BallParams, integrate
+
+    p0, v0, spin = np.array([3.9, 0.1, 1.2]), np.array([-4.5, 0.2, 3.0]), np.array([0.0, -30.0, 5.0])
+    ball = BallParams()
+    ahead = integrate(p0, v0, spin, [0.3], ball)
+    back = integrate(ahead.position[0], ahead.velocity[0], spin, [-0.3], ball)
+    np.testing.assert_allclose(back.position[0], p0, atol=1e-9)
+    np.testing.assert_allclose(back.velocity[0], v0, atol=1e-9)
+    assert not np.allclose(ahead.position[0], p0)

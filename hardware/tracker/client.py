@@ -15,7 +15,7 @@ simulator uses); ``"tracker"`` passes the tracker's own (p, v, covariance) throu
 
 The throw that actually flew (:attr:`TrackerClient.release_fit`): the track's first estimate at
 least ``RELEASE_FIT_S`` after the release, flown back to the release stamp by the harness's ball
-model (:func:`harness.ball.rk4_step`, the nominal ball, no spin), so a recorded throw has a
+model (:func:`harness.ball.integrate` backwards, the nominal ball, no spin), so a recorded throw has a
 release velocity even when the tracker's RELEASE frame carries none (the stereo tracker's first
 frame: its velocity is a difference of two frames), and one less noisy than a single frame's.
 """
@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.ball import BallParams, rk4_step
+from harness.ball import BallParams, integrate
 from harness.estimation import BallKalmanFilter, Measurement
 from harness.protocols import BallEstimate
 
@@ -37,7 +37,6 @@ from hardware.tracker.datagram import FLAG_OCCLUDED, TrackerDatagram, TrackerDec
 
 _SEQ_MOD = 2**32
 RELEASE_FIT_S = 0.1  # s after the release: the estimate flown back to it (module docstring)
-_FIT_STEP_S = 1.0 / 600.0
 
 
 @dataclass(frozen=True)
@@ -56,15 +55,6 @@ class ReleaseFit:
     position: np.ndarray  # (3,) m, world
     velocity: np.ndarray  # (3,) m/s
     from_s: float  # trial time of the estimate it was flown back from
-
-
-def fly_back(position: np.ndarray, velocity: np.ndarray, seconds: float, ball: BallParams) -> tuple[np.ndarray, np.ndarray]:
-    """The ball state (p (3,), v (3,)) ``seconds`` before (p, v) by the ball model (no spin)."""
-    n = max(1, int(np.ceil(seconds / _FIT_STEP_S - 1e-9)))
-    p, v = np.asarray(position, float), np.asarray(velocity, float)
-    for _ in range(n):
-        p, v = rk4_step(p, v, np.zeros(3), -seconds / n, ball)
-    return p, v
 
 
 class TrackerClient:
@@ -216,8 +206,8 @@ class TrackerClient:
         ``RELEASE_FIT_S``. Computed on first use (the backend asks after the trial)."""
         e = self._fit_from
         if e is not None and self._release_fit is None:
-            p0, v0 = fly_back(e.position, e.velocity, e.stamp, self._ball)
-            self._release_fit = ReleaseFit(p0, v0, float(e.stamp))
+            back = integrate(e.position, e.velocity, np.zeros(3), [-e.stamp], self._ball)
+            self._release_fit = ReleaseFit(back.position[0], back.velocity[0], float(e.stamp))
         return self._release_fit
 
     def check_lost(self, now_ns: int) -> str | None:
