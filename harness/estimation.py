@@ -180,10 +180,16 @@ def propagate(
     """
     if dt <= 0.0:
         return x.copy(), cov.copy()
+    n, h, qm = _substeps(dt, max_dt, q)
+    return _propagate_steps(np.asarray(x, dtype=float), np.asarray(cov, dtype=float), n, h, float(k), qm)
+
+
+def _substeps(dt: float, max_dt: float, q: float) -> tuple[int, float, np.ndarray]:
+    """The prediction over ``dt`` > 0 s as :func:`propagate` steps it: ``n`` equal sub-steps of
+    ``h`` <= ``max_dt`` s and the process noise (6, 6) of one (cached per sub-step length)."""
     n = max(1, int(math.ceil(dt / max_dt - 1e-9)))
     h = dt / n
-    qm = _process_noise(q, round(h, 12))
-    return _propagate_steps(np.asarray(x, dtype=float), np.asarray(cov, dtype=float), n, h, float(k), qm)
+    return n, h, _process_noise(q, round(h, 12))
 
 
 def _inv3(a: np.ndarray) -> np.ndarray:
@@ -438,7 +444,6 @@ class BallKalmanFilter:
         self.init_frames = int(config.init_frames)
         self.max_rejects = int(config.max_rejects)
         self.max_dt = float(frame_period_s)
-        self._noise_h, self._noise_q = math.nan, _ZERO6  # (sub-step s, its process noise (6, 6)), see _update
         _warm_kernels()
         self.reset()
 
@@ -548,12 +553,8 @@ class BallKalmanFilter:
         if self.x is None:
             self._buffer.append(Measurement(stamp, z, r) if m is None else m)
             return Fusion.INITIALISED if self._try_init() else Fusion.BUFFERED
-        dt = stamp - self.stamp  # propagate()'s sub-steps, and its process noise (> 0: stamp > last_stamp)
-        n = max(1, int(math.ceil(dt / self.max_dt - 1e-9))) if dt > 0.0 else 0
-        h = dt / n if n else 0.0
-        if h != self._noise_h:  # (the process noise of the last sub-step length, kept: most frames repeat it)
-            self._noise_h, self._noise_q = h, _process_noise(self.q, round(h, 12)) if n else _ZERO6
-        qm = self._noise_q
+        dt = stamp - self.stamp  # (> 0: stamp > last_stamp >= the fused stamp)
+        n, h, qm = _substeps(dt, self.max_dt, self.q) if dt > 0.0 else (0, 0.0, _ZERO6)
         verdict, x, p = _predict_update(self.x, self.P, n, h, self.k, qm, z, r, _R_FLOOR_M2, self.gate_chi2)
         if verdict == _NOT_INVERTIBLE:  # not positive definite (never for a valid R): the pseudo-inverse
             s, _, _, y, _ = _innovation(x, p, z, r, _R_FLOOR_M2)
