@@ -145,13 +145,24 @@ def job_overrides(backend: str, dead_time_s: float, sim_backend: dict, noise_fre
             *(NOISE_FREE[tracker] if noise_free else [])]
 
 
+def dead_dir(dead_time_s: float) -> str:
+    """A job's directory (and result key part) for a dead time (s): ``dead40ms``."""
+    return f"dead{round(dead_time_s * 1000):d}ms"
+
+
+def condition_dead_time_s(conditions):
+    """The dead time (s) of each record (a float Series) from its condition label (a string Series:
+    ``... [parity.dead_time_s=<s>]``)."""
+    return conditions.str.extract(r"dead_time_s=([0-9.]+)")[0].astype(float)
+
+
 def run_one(out: Path, backend: str, controller: str, dead_time_s: float, args, sim_backend: dict) -> None:
     overrides = common_overrides(controller, args) + job_overrides(
         backend, dead_time_s, sim_backend, args.noise_free, args.tracker, args.feedback_latency)
     overrides += args.hw_set if backend == "hardware" else args.sim_set
     cfg = compose(config_name="config", overrides=overrides)
     run = check_config(cfg)
-    run_dir = out / backend / controller / f"dead{round(dead_time_s * 1000):d}ms"
+    run_dir = out / backend / controller / dead_dir(dead_time_s)
     identity = {"overrides": {PARITY_KEY: f"{dead_time_s:g}"}, "task_overrides": overrides,
                 "choices": {"controller": controller, "backend": cfg.backend.name, "thrower": args.thrower},
                 "config": OmegaConf.to_container(cfg, resolve=True)}
@@ -323,9 +334,8 @@ def frame_replay(sim_root: Path, trials) -> dict:
     frameless = World(BallParams(), frame_contact=False, pocket_model="kinematic")
     meshed = World(BallParams(), pocket_model="mesh")
     sim_rows = trials[trials["backend"] == "sim"]
-    dead_ms = sim_rows["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0].astype(float) * 1000
-    sim_caught = {(c, f"dead{round(d):d}ms", int(k)): bool(v)
-                  for c, d, k, v in zip(sim_rows["controller"], dead_ms, sim_rows["trial"], sim_rows["caught"])}
+    sim_caught = {(c, dead_dir(d), int(k)): bool(v) for c, d, k, v in zip(
+        sim_rows["controller"], condition_dead_time_s(sim_rows["condition"]), sim_rows["trial"], sim_rows["caught"])}
     seed, thrower = int(trials["seed"].iloc[0]), str(trials["thrower"].iloc[0])
     spin = {(r.controller, int(r.trial)): np.array([r.spin_x, r.spin_y, r.spin_z]) for r in trials.itertuples()}
     result = {}
@@ -405,8 +415,8 @@ def volume_parity(trials, replay: dict) -> dict:
     Clopper-Pearson 95 % intervals and the exact McNemar p."""
     out = {}
     for (ctrl, dead), g in trials[trials["backend"] == "hardware"].groupby(
-            ["controller", trials["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0]]):
-        key = f"{ctrl}/dead{round(float(dead) * 1000):d}ms"
+            ["controller", condition_dead_time_s(trials["condition"])]):
+        key = f"{ctrl}/{dead_dir(dead)}"
         if key not in replay:
             continue
         hw = set(g.loc[g["caught"], "trial"].astype(int))
@@ -433,7 +443,7 @@ def catch_parity(trials) -> dict:
     paired by throw: the counts with Clopper-Pearson 95 % intervals, each inside the other's,
     and the exact McNemar p; faulted hardware trials counted as not caught and listed."""
     out = {}
-    dead = trials["condition"].str.extract(r"dead_time_s=([0-9.]+)")[0].astype(float)
+    dead = condition_dead_time_s(trials["condition"])
     for (ctrl, d), g in trials.groupby(["controller", dead]):
         sides = {b: h.set_index(h["trial"].astype(int)) for b, h in g.groupby("backend")}
         if set(sides) != {"sim", "hardware"}:
@@ -442,7 +452,7 @@ def catch_parity(trials) -> dict:
         both = sorted(set(sim.index) & set(hw.index))
         s = {t for t in both if sim.at[t, "caught"]}
         h = {t for t in both if hw.at[t, "caught"]}
-        out[f"{ctrl}/dead{round(d * 1000):d}ms"] = {
+        out[f"{ctrl}/{dead_dir(d)}"] = {
             **_paired_sets(s, h, len(both), "sim_caught"),
             "hw_faults": sorted(t for t in both if hw.at[t, "outcome"] == "fault")}
     return out
